@@ -71,6 +71,18 @@ class VoidZone:
         x = np.asarray(x, float)
         return np.where((x >= self.start_m) & (x < self.end_m), self.depth_m, 0.0)
 
+    def cells(self, x, h):
+        """Voided share of the cells [x - h/2, x + h/2] [-], and their gap [m].
+
+        A node at the zone's edge carries its cell's share of the void, so the
+        response moves continuously with ``start_m`` and ``end_m`` instead of
+        jumping from node to node (which a fit of the extent needs).
+        """
+        x, h = np.asarray(x, float), np.asarray(h, float)
+        overlap = np.minimum(x + h / 2, self.end_m) - np.maximum(x - h / 2, self.start_m)
+        share = np.clip(overlap / h, 0.0, 1.0)
+        return share, np.where(share > 0, self.depth_m, 0.0)
+
     @property
     def extent_m(self):
         """(start, end) of the zone [m]."""
@@ -115,6 +127,18 @@ class BilinearFoundation:
     def void_depth_at(self, x):
         """z_void(x) [m]."""
         return _along(0.0 if self.void_depth is None else self.void_depth, x)
+
+    def void_cells(self, x, h):
+        """Voided share [-] and gap [m] of the cells of length ``h`` around nodes ``x``.
+
+        A :class:`VoidZone` gives the exact overlap of each cell with the zone;
+        any other z_void(x) voids a node's whole cell where z_void(x) > 0.
+        """
+        cells = getattr(self.void_depth, "cells", None)
+        if cells is not None:
+            return cells(x, h)
+        gap = self.void_depth_at(x)
+        return (gap > 0).astype(float), gap
 
     @property
     def extent_m(self):

@@ -211,12 +211,16 @@ class OneBeamTrack:
         f = self.foundation
         k = f.modulus_at(x) * h
         c = f.damping_at(x) * h
-        gap = f.void_depth_at(x)
-        unilateral = (gap > 0) | f.tensionless
+        # a cell at a void's edge is partly voided: its support splits into a
+        # bonded share and a unilateral share of Eq. (1) with the gap
+        share, gap = f.void_cells(x, h)
+        if f.tensionless:
+            share = np.ones(n)
         if np.any((gap > 0) & ((x < lo) | (x > hi))):
             raise ValueError(f"voids must lie inside the core {core_m} m of the window")
-        k_ground = np.where(unilateral, 0.0, k)
-        c_ground = np.where(unilateral, 0.0, c)
+        unilateral = share > 0
+        k_ground = (1 - share) * k
+        c_ground = (1 - share) * c
         peak = ABSORBER_CRITICAL_MULTIPLE * 2 * np.sqrt(f.modulus_at(x) * self.mass_per_length)
         c_abs = absorbing_damping(x, core_start_m=lo, core_end_m=hi,
                                   length_m=absorbing_length_m, peak=peak) * h
@@ -227,6 +231,7 @@ class OneBeamTrack:
             x_rail=x, dx=float(dx_m), rail_dof=np.arange(n),
             mass=self.mass_per_length * h, damping=c_ground + c_abs, stiffness_band=band,
             ground_stiffness=k_ground, ground_damping=c_ground,
-            support_dof=support, support_stiffness=k[support], support_damping=c[support],
+            support_dof=support, support_stiffness=(share * k)[support],
+            support_damping=(share * c)[support],
             support_gap=gap[support], reaction_dof=np.arange(n), reaction_length=h,
             core_m=(lo, hi))
