@@ -548,6 +548,13 @@ class ChannelFit:
     measured_m: np.ndarray = field(default=None, repr=False)
     model_m: np.ndarray = field(default=None, repr=False)
     fitted: np.ndarray = field(default=None, repr=False)
+    noise_m: float = float("nan")
+
+    @property
+    def describes_record(self):
+        """Whether the elastic line fits this channel within its noise (see
+        :data:`MAX_RESIDUAL_TO_NOISE`)."""
+        return bool(self.summary.rms_residual_m <= MAX_RESIDUAL_TO_NOISE * self.noise_m)
 
 
 @dataclass(frozen=True)
@@ -581,6 +588,7 @@ class FitResult:
     model_m: np.ndarray = field(default=None, repr=False)
     fitted: np.ndarray = field(default=None, repr=False)
     channels: tuple = ()
+    loads_from: tuple = ()
 
     @property
     def rms_residual_m(self):
@@ -632,6 +640,7 @@ class FitResult:
                               "groups": [group(g) for g in c.groups],
                               "summary": group(c.summary)} for c in self.channels]}
                if len(self.channels) > 1 else {}),
+            **({"loads_from": list(self.loads_from)} if len(self.channels) > 1 else {}),
             "grouping": self.grouping,
             "window_half_width_L": self.window_multiple,
             "ei_MN_m2": self.ei / 1e6,
@@ -834,13 +843,14 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
             source=f"{record.source} [{name}]" if len(names) > 1 else record.source,
             train_name=f"train {train.id}")
         data[name], noise[name] = (z, usable), peaks.noise_m
+    notes = list(record.notes)
     if len(names) > 1:
+        _agree_on_direction(passages, data, t, train, span, speed_m_s, record.source, notes)
         x = {c: float(record.sensor_x_m.get(c, np.nan)) for c in names}
         passage, consistency = combine_passages(passages, record.sensor_x_m,
                                                 source=record.source)
     else:
         x, passage, consistency = {names[0]: 0.0}, passages[names[0]], {names[0]: 0.0}
-    notes = list(record.notes)
     channels, zeros = [], {}
     for name in names:
         z, usable = data[name]
@@ -877,7 +887,7 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
                      + ", ".join(f"{c} {w:.3f}" for c, w in zip(names, weights))
                      + " (inverse of each channel's residual level fitted alone)")
         sound = level <= MAX_RESIDUAL_TO_NOISE * np.array([noise[c] for c in names])
-    loads = None
+    loads, loads_from = None, names
     if len(names) > 1 and sound.any() and not sound.all():
         # loads from the sound track, voids from the voided one: channels the
         # elastic line does not describe would bias the shared loads
@@ -887,6 +897,7 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
                            ei=ei, multiple=window, prior=prior,
                            L_start=np.concatenate([alone[c].L_m for c in keep]))
         passage, loads = first.passage, first.F_kN
+        loads_from = [names[c] for c in keep]
         notes.append("loads and passage from channel(s) " + ", ".join(names[c] for c in keep)
                      + " (the elastic line describes them); the other channel(s) fitted with "
                      "those loads held")
@@ -905,7 +916,29 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
     return _result(record, names, x, train, sol.passage, groups, n_g, grouping, sol, whole,
                    noise, consistency, alone, ei=ei, window=window,
                    sleeper_spacing_m=sleeper_spacing_m, zeros=zeros, notes=notes,
-                   channels=channels)
+                   channels=channels, loads_from=loads_from)
+
+
+def _agree_on_direction(passages, data, t, train, span, speed_m_s, source, notes):
+    """Re-match the channels whose direction the others contradict, in place.
+
+    Over a void the basins are distorted and a short symmetric train may
+    match either way round at that sensor; the direction is the train's, so
+    the channels' majority (ties: the best-timed channel) decides.
+    """
+    ways = {c: p.direction for c, p in passages.items() if not p.ambiguous_direction}
+    if len(set(ways.values())) < 2:
+        return
+    votes = {w: sum(v == w for v in ways.values()) for w in set(ways.values())}
+    best = min(ways, key=lambda c: (-votes[ways[c]], passages[c].timing_rms_m))
+    way = ways[best]
+    for c in [c for c, w in ways.items() if w != way]:
+        z, usable = data[c]
+        passages[c] = find_passage(t, z, usable, train.axle_positions_m, record_span_s=span,
+                                   speed_m_s=speed_m_s, source=f"{source} [{c}]",
+                                   train_name=f"train {train.id}", direction=way)[1]
+        notes.append(f"{c}: its basins alone suggested the train ran the other way round; matched "
+                     f"{way} as the other channels say")
 
 
 def zero_line(t, z, usable, passage, sensor_x_m=0.0, clearance_m=8.0):
@@ -965,7 +998,8 @@ def _channel_curves(sol, c, measured):
 
 
 def _result(record, names, x, train, passage, groups, n_g, grouping, sol, whole, noise,
-            consistency, alone, *, ei, window, sleeper_spacing_m, zeros, notes, channels):
+            consistency, alone, *, ei, window, sleeper_spacing_m, zeros, notes, channels,
+            loads_from):
     order = passage.axle_order
     n = len(order)
     se = np.sqrt(np.maximum(np.diag(sol.cov), 0.0))
@@ -988,7 +1022,7 @@ def _result(record, names, x, train, passage, groups, n_g, grouping, sol, whole,
         measured = channels[c][0]
         model, fitted = _channel_curves(sol, c, measured)
         per_channel.append(ChannelFit(name, x[name], tuple(gfits), summary, zeros[name],
-                                      consistency[name], measured, model, fitted))
+                                      consistency[name], measured, model, fitted, noise[name]))
         prefix = "" if len(names) == 1 else f"channel {name}: "
         warnings += [prefix + w for w in model_adequacy_warnings(summary, noise[name])]
     warnings += identifiability_warnings(per_channel, axles, corr, sol)
@@ -997,7 +1031,7 @@ def _result(record, names, x, train, passage, groups, n_g, grouping, sol, whole,
                      head.summary, grouping, window, ei, sleeper_spacing_m, head.zero_offset_m,
                      sol.success, sol.status, sol.iterations, tuple(warnings), tuple(notes),
                      corr, record.time, head.measured_m, head.model_m, head.fitted,
-                     tuple(per_channel))
+                     tuple(per_channel), tuple(loads_from))
 
 
 #: A fit whose residual RMS exceeds this many noise levels does not describe the record.

@@ -353,7 +353,7 @@ def axle_passage_from_bogies(centre_passage, axle_positions_m, centres, group):
 
 def match_axle_pattern(peaks, axle_positions_m, *, record_span_s, speed_m_s=None,
                        source="<record>", train_name="the train",
-                       tolerance_m=MATCH_TOLERANCE_M):
+                       tolerance_m=MATCH_TOLERANCE_M, direction=None):
     """Match detected peaks to the train's axle pattern.
 
     Every pair of consecutive peaks paired with every pair of consecutive axles
@@ -376,6 +376,8 @@ def match_axle_pattern(peaks, axle_positions_m, *, record_span_s, speed_m_s=None
         For messages.
     tolerance_m : float
         Largest distance between a peak and the axle it is matched to [m].
+    direction : {"forward", "reverse"}, optional
+        Known direction (e.g. from the other sensors of the same passage).
 
     Returns
     -------
@@ -395,11 +397,13 @@ def match_axle_pattern(peaks, axle_positions_m, *, record_span_s, speed_m_s=None
             f"{source}: no axle found: no deflection peak stands out of the noise "
             f"({1e3 * peaks.noise_m:.4f} mm); expected {n} axles of {train_name}")
     candidates = []
-    for direction, order in (("forward", np.arange(n)), ("reverse", np.arange(n)[::-1])):
+    for way, order in (("forward", np.arange(n)), ("reverse", np.arange(n)[::-1])):
+        if direction is not None and way != direction:
+            continue
         offsets = np.abs(pos[order] - pos[order[0]])
         best = _best_hypothesis(tp, offsets, speed_m_s, tolerance_m)
         if best is not None:
-            candidates.append((direction, order, offsets) + best)
+            candidates.append((way, order, offsets) + best)
     if not candidates:
         raise RecordError(
             f"{source}: {tp.size} peaks found but no speed in {SPEED_RANGE_M_S} m/s "
