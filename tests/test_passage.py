@@ -67,7 +67,8 @@ def test_joint_passage_of_two_sensors(catalogue):
     train = catalogue["RBDe560"]
     rec = _two_sensor_record(train)
     per = {c: _match(rec, train, c) for c in ("void", "ref")}
-    joint, consistency = P.combine_passages(per, rec.sensor_x_m)
+    joint, consistency, untimed = P.combine_passages(per, rec.sensor_x_m)
+    assert untimed == []
     assert joint.speed_m_s == pytest.approx(34.0, rel=1e-3)
     assert joint.acceleration_m_s2 == pytest.approx(-0.3, abs=0.03)
     # the reference sensor, 9 m upstream, sees the first axle 9 m earlier

@@ -620,6 +620,8 @@ def window_assignment(rel, L_per_axle, multiple=WINDOW_DEFAULT):
 
 #: Largest disagreement between a channel's axle times and the joint passage [m].
 CHANNEL_CONSISTENCY_M = 0.5
+#: A channel whose own pattern match is worse than this does not time the axles [m].
+TIMED_RMS_M = 0.1
 
 
 def combine_passages(passages, sensor_x_m, *, source="<record>"):
@@ -642,16 +644,20 @@ def combine_passages(passages, sensor_x_m, *, source="<record>"):
     Returns
     -------
     passage : Passage
-        Joint kinematics; ``peak_time_s`` are those of the first channel.
+        Joint kinematics; ``peak_time_s`` are those of the best-timed channel.
     consistency : dict of str to float
         Per channel, RMS distance between its matched peaks and the joint
         passage [m].
+    untimed : list of str
+        Channels whose peaks do not time the axles (a poor match of their
+        own, or another speed): left out of the kinematics, their positions
+        taken as given.
 
     Raises
     ------
     RecordError
         When a channel has no position, the channels disagree on the direction,
-        or a channel's axle times contradict its position.
+        or a channel whose peaks time the axles contradicts its position.
     """
     names = list(passages)
     missing = [c for c in names if c not in sensor_x_m]
@@ -664,21 +670,24 @@ def combine_passages(passages, sensor_x_m, *, source="<record>"):
         said = ", ".join(f"{c}: {passages[c].direction}" for c in names)
         raise RecordError(f"{source}: the channels disagree on the direction of travel ({said}); "
                           "expected one train passing all sensors")
-    first = passages[names[0]]
-    # each channel's own t_ref against the first's is a direct measure of the
-    # distance between the sensors
-    for c in names[1:]:
+    # the best-timed channel anchors the lags; a channel whose own match is
+    # poor (over a void the basins peak when the wheel closes the gap, not
+    # under it) does not time the axles: its position is taken as given
+    anchor = min(names, key=lambda c: passages[c].timing_rms_m)
+    first = passages[anchor]
+    timed = [c for c in names if _times_axles(passages[c], first)]
+    for c in timed:
         p = passages[c]
         v = 0.5 * (p.speed_m_s + first.speed_m_s)
-        implied = sensor_x_m[names[0]] + (p.t_ref_s - first.t_ref_s) * v
+        implied = sensor_x_m[anchor] + (p.t_ref_s - first.t_ref_s) * v
         if abs(implied - sensor_x_m[c]) > CHANNEL_CONSISTENCY_M:
             raise RecordError(
                 f"{source}: channel '{c}': its axle times put the sensor at {implied:.2f} m "
-                f"(from the lag behind channel '{names[0]}' at {sensor_x_m[names[0]]:.2f} m), "
+                f"(from the lag behind channel '{anchor}' at {sensor_x_m[anchor]:.2f} m), "
                 f"but sensor_x_m says {sensor_x_m[c]:.2f} m; expected agreement within "
                 f"{CHANNEL_CONSISTENCY_M} m")
     t_all, d_all = [], []
-    for c in names:
+    for c in timed:
         p = passages[c]
         ok = np.isfinite(p.peak_time_s)
         t_all.append(p.peak_time_s[ok])
@@ -699,8 +708,15 @@ def combine_passages(passages, sensor_x_m, *, source="<record>"):
         ok = np.isfinite(p.peak_time_s)
         pred = joint.axle_times(sensor_x_m[c])[ok]
         consistency[c] = float(np.sqrt(np.mean((p.peak_time_s[ok] - pred) ** 2)) * joint.speed_m_s)
-        if consistency[c] > CHANNEL_CONSISTENCY_M:
+        if c in timed and consistency[c] > CHANNEL_CONSISTENCY_M:
             raise RecordError(
                 f"{source}: channel '{c}': its axle times are {consistency[c]:.2f} m RMS off "
                 f"the passage fitted to all channels; expected within {CHANNEL_CONSISTENCY_M} m")
-    return joint, consistency
+    return joint, consistency, [c for c in names if c not in timed]
+
+
+def _times_axles(p, anchor):
+    """Whether a channel's matched peaks time the axle passes: a clean match
+    (timing RMS within :data:`TIMED_RMS_M`) at the anchor channel's speed (5 %)."""
+    return (p.timing_rms_m <= TIMED_RMS_M
+            and abs(p.speed_m_s / anchor.speed_m_s - 1) <= 0.05)
