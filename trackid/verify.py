@@ -84,6 +84,37 @@ class VerifyResult:
                 "worst_axles": self.worst}
 
 
+def one_beam_track(L_m, *, ei, params="paper-table1", void=None):
+    """One-beam track of Eq. (1)-(6), optionally with a void zone.
+
+    Parameters
+    ----------
+    L_m : float
+        Characteristic length of the foundation, Eq. (8): k = 4 EI / L^4 [m].
+    ei : float
+        Rail bending stiffness [N m^2].
+    params : str or dict
+        Named set of :data:`trackid.params.TRACK_PARAMETERS` (or a dict) giving
+        the track mass and foundation damping (SI).
+    void : tuple of float, optional
+        (depth, start, end) of a void zone: z_void of Eq. (1) [m] between two
+        track positions [m].
+
+    Returns
+    -------
+    track : trackid.dynamics.OneBeamTrack
+    params : dict
+        Its parameters (SI).
+    """
+    p = dict(TRACK_PARAMETERS[params] if isinstance(params, str) else params)
+    p["ei"] = ei
+    p["foundation_modulus"] = float(elastic.foundation_modulus(ei, L_m))
+    gap = None
+    if void is not None and void[0] > 0:
+        gap = void_zone(start_m=void[1], end_m=void[2], depth_m=void[0])
+    return OneBeamTrack.from_parameters(p, void_depth=gap), p
+
+
 def forward_track(fit, *, params="paper-table1", void_length_m=VOID_LENGTH_DEFAULT_M):
     """The one-beam track with the fitted foundation and, if found, a void zone.
 
@@ -101,17 +132,13 @@ def forward_track(fit, *, params="paper-table1", void_length_m=VOID_LENGTH_DEFAU
     described : dict
         Its parameters (SI), for reports.
     """
-    p = dict(TRACK_PARAMETERS[params] if isinstance(params, str) else params)
-    p["ei"] = fit.ei
-    p["foundation_modulus"] = float(elastic.foundation_modulus(fit.ei, fit.summary.L_m))
     depth = fit.summary.z_void_m
     void = None
     if depth > VOID_THRESHOLD_M:
         void = {"start_m": -0.5 * void_length_m, "end_m": 0.5 * void_length_m,
                 "depth_mm": depth * 1e3, "length_assumed": True}
-    track = OneBeamTrack.from_parameters(
-        p, void_depth=None if void is None else void_zone(
-            start_m=void["start_m"], end_m=void["end_m"], depth_m=depth))
+    track, p = one_beam_track(fit.summary.L_m, ei=fit.ei, params=params,
+                              void=None if void is None else (depth, void["start_m"], void["end_m"]))
     return track, {**p, "void": void}
 
 
@@ -141,22 +168,59 @@ def verify_record(record, train, *, fit=None, params="paper-table1",
     fit = fit or fit_record(record, train, **fit_options)
     track, described = forward_track(fit, params=params, void_length_m=void_length_m)
     p = fit.passage
-    loads = np.array([a.wheel_load_N for a in fit.axles])        # catalogue order
-    run = train
-    if p.direction == "reverse":
-        run, loads = reversed_train(train), loads[::-1]
-    # the forward model's speed is that at the sensor's first axle, as in the fit
-    sim = simulate_passage(track, run, speed_m_s=p.speed_m_s,
-                           acceleration_m_s2=p.acceleration_m_s2, wheel_loads_N=loads,
-                           sensor_x_m=(0.0,), sampling_rate_hz=record.sampling_rate_hz,
-                           dt=dt, dx=dx)
-    shift = p.t_ref_s - sim.axle_time_s[0, 0]
     t = fit.time_s
-    simulated = np.interp(t, sim.time_s + shift, sim.deflection_m[:, 0], left=0.0, right=0.0)
+    simulated = simulate_at_sensors(track, train, p, [a.wheel_load_N for a in fit.axles],
+                                    (0.0,), t, dt=dt, dx=dx)[0]
     rel = p.relative_positions(t)
     compared = (np.min(np.abs(rel), axis=1) <= COMPARE_MARGIN_M) & np.isfinite(fit.measured_m)
     return VerifyResult(fit, t, fit.measured_m, simulated, compared, described,
                         _worst_axles(fit, rel, fit.measured_m - simulated, compared))
+
+
+def simulate_at_sensors(track, train, passage, loads_N, sensor_x_m, times_s, *,
+                        dt=2e-4, dx=0.05, window_m=None, margin_m=None):
+    """Deflection the forward model gives at the sensors, on the record's clock [m].
+
+    The train runs as fitted: in passage order (reversed when it ran rear end
+    first), at the passage's speed and acceleration, its first axle passing
+    each sensor when the fitted passage says.
+
+    Parameters
+    ----------
+    track : track model
+    train : trackid.trains.Train
+    passage : trackid.passage.Passage
+    loads_N : numpy.ndarray
+        Wheel loads, catalogue order [N].
+    sensor_x_m : sequence of float
+        Sensor positions, positive in the direction of travel [m].
+    times_s : numpy.ndarray or sequence of numpy.ndarray
+        Record times [s], one array for all sensors or one per sensor.
+    dt, dx : float
+        Time step [s] and mesh size [m] of the forward model.
+    window_m, margin_m : optional
+        Passed to :func:`trackid.dynamics.simulate_passage`.
+
+    Returns
+    -------
+    list of numpy.ndarray
+        Simulated deflection per sensor at its times [m], 0 outside the simulation.
+    """
+    run, loads = train, np.asarray(loads_N, float)
+    if passage.direction == "reverse":
+        run, loads = reversed_train(train), loads[::-1]
+    xs = np.asarray(sensor_x_m, float)
+    first = int(np.argmin(xs))
+    t_first = passage.axle_times(xs[first])[0]
+    speed = passage.speed_m_s + passage.acceleration_m_s2 * (t_first - passage.t_ref_s)
+    extra = {} if margin_m is None else {"margin_m": margin_m, "absorbing_length_m": margin_m}
+    sim = simulate_passage(track, run, speed_m_s=speed, acceleration_m_s2=passage.acceleration_m_s2,
+                           wheel_loads_N=loads, sensor_x_m=tuple(xs), dt=dt, dx=dx,
+                           window_m=window_m, **extra)
+    shift = t_first - sim.axle_time_s[0, first]
+    times = [times_s] * xs.size if isinstance(times_s, np.ndarray) else list(times_s)
+    return [np.interp(tk, sim.time_s + shift, sim.deflection_m[:, k], left=0.0, right=0.0)
+            for k, tk in enumerate(times)]
 
 
 def _worst_axles(fit, rel, resid, compared, n=3):
