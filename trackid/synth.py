@@ -157,3 +157,92 @@ def _time_to(s, v, a):
     if abs(a) < 1e-12:
         return s / v
     return 2 * s / (v + np.sqrt(max(v * v + 2 * a * s, 0.0)))
+
+
+def voided_zone_record(train, *, speed_m_s, void, sensors, reference_x_m=-9.0,
+                       L_reference_m=0.69, L_void_m=0.72, wheel_loads_N=None, support="one-beam",
+                       sleeper_spacing_m=0.6, foundation_damping=0.25e6, noise="5um", seed=0,
+                       dt=1e-4, dx=0.05):
+    """A reference-zone sensor and sensors over a void, simulated with the dynamic models.
+
+    The data come from the forward models of :mod:`trackid.dynamics`, never
+    from Eq. (10): either the one-beam track of Eq. (1)-(6) (the reference
+    zone's foundation stiffer than the voided zone's, the boundary halfway
+    between them, as in ``data/examples/make_examples.py``) or the rail on
+    discrete sleepers (pads, sleeper masses, ballast; seeds/001, 003) whose
+    sleepers inside the void hang from the rail with the given gap.
+
+    Parameters
+    ----------
+    train : trackid.trains.Train
+    speed_m_s : float
+        Speed at the reference sensor [m/s].
+    void : dict
+        ``start_m``, ``end_m``, ``depth_m`` [m]; for ``support="sleepers"`` the
+        sleepers with their seat inside [start, end) are voided.
+    sensors : sequence of float
+        Positions of the sensors in the voided zone [m], channels ``v0``, ``v1``...
+    reference_x_m : float
+        Position of the reference sensor [m], channel ``ref``.
+    L_reference_m, L_void_m : float
+        Characteristic lengths of the two zones' foundations [m] (one-beam
+        track; the sleeper track has one L set by its pads and ballast).
+    wheel_loads_N : array_like, optional
+        Default: nominal.
+    support : {"one-beam", "sleepers"}
+    sleeper_spacing_m : float
+        a of the sleeper track [m]; a sleeper sits at x = 0.
+    foundation_damping : float
+        eta of the one-beam track [N s/m^2].
+    noise : dict or str
+        White, hum and quantum [m] as keys ``white_m``, ``hum_m``, ``quantum_m``,
+        or ``"5um"`` (5, 2 and 1 um) / ``"15um"`` (15, 5, 2 um).
+    seed : int
+    dt, dx : float
+        Time step [s] and mesh [m] of the simulation.
+
+    Returns
+    -------
+    record : trackid.record.Record
+    truth : dict
+        Loads [N], L and rail-level stiffness of the reference zone, the void.
+    """
+    from .dynamics import BilinearFoundation, OneBeamTrack, simulate_passage, void_zone
+    from .dynamics.discrete import DISCRETE_TRACK_PARAMETERS, DiscreteSupportTrack
+    from .params import TRACK_PARAMETERS
+
+    levels = {"5um": (5e-6, 2e-6, 1e-6), "15um": (15e-6, 5e-6, 2e-6)}
+    level = (dict(zip(("white_m", "hum_m", "quantum_m"), levels[noise]))
+             if isinstance(noise, str) else noise)
+    gap = void_zone(**void)
+    if support == "one-beam":
+        p = TRACK_PARAMETERS["paper-table1"]
+        k_ref, k_void = (float(elastic.foundation_modulus(p["ei"], L))
+                         for L in (L_reference_m, L_void_m))
+        boundary = 0.5 * (reference_x_m + min(sensors))
+        modulus = lambda x: np.where(np.asarray(x) > boundary, k_void, k_ref)
+        track = OneBeamTrack(p["ei"], p["mass_per_length"],
+                             BilinearFoundation(modulus, foundation_damping, gap))
+        L_ref = L_reference_m
+    elif support == "sleepers":
+        track = DiscreteSupportTrack.from_parameters(
+            DISCRETE_TRACK_PARAMETERS, sleeper_spacing=sleeper_spacing_m, sleeper_gap=gap)
+        L_ref = L_void_m = track.characteristic_length_m()
+    else:
+        raise ValueError(f"support must be 'one-beam' or 'sleepers', got {support!r}")
+    xs = (float(reference_x_m),) + tuple(map(float, sensors))
+    names = ["ref"] + [f"v{i}" for i in range(len(sensors))]
+    sim = simulate_passage(track, train, speed_m_s=speed_m_s, wheel_loads_N=wheel_loads_N,
+                           sensor_x_m=xs, dt=dt, dx=dx)
+    rec = sim.to_record(names=names, metadata={"generator": f"trackid.synth.voided_zone_record "
+                                                            f"({support})", "seed": seed})
+    rng = np.random.default_rng(seed)
+    channels = {k: with_lvdt_noise(z, rec.sampling_rate_hz, rng=rng, **level)
+                for k, z in rec.channels.items()}
+    ei = TRACK_PARAMETERS["paper-table1"]["ei"]
+    truth = {"wheel_loads_N": np.asarray(sim.inputs["wheel_loads_N"]), "L_reference_m": L_ref,
+             "stiffness_reference_N_per_m": float(elastic.rail_stiffness(ei, L_ref)),
+             "L_void_m": L_void_m, **void, "support": support}
+    return Record(time=rec.time, channels=channels, valid=rec.valid,
+                  sampling_rate_hz=rec.sampling_rate_hz, metadata=rec.metadata,
+                  sensor_x_m=rec.sensor_x_m, source=f"<voided zone, {support}, seed {seed}>"), truth
