@@ -220,6 +220,32 @@ def cmd_verify(args):
                 lambda path: plot_verify(res, path))
 
 
+def cmd_void(args):
+    from .identify import fit_record
+    from .io import read_record
+    from .voids import fit_void, format_void, plot_void
+
+    record = read_record(args.record)
+    if args.invert:
+        record = record.inverted(args.channel)
+    train = _train_for(record, args)
+    print("fitting Eq. (10) to every channel ...", file=sys.stderr)
+    fit = fit_record(record, train, speed_m_s=args.speed)
+    channels = args.channels.split(",") if args.channels else None
+    unknown = [c for c in channels or () if c not in record.channels]
+    if unknown:
+        raise RecordError(f"{record.source}: no channel {', '.join(unknown)}; the record has "
+                          f"{', '.join(record.channels)}")
+    print("fitting the void with the forward model (one simulation per step) ...", file=sys.stderr)
+    try:
+        res = fit_void(fit, record, train, channels=channels, params=args.params,
+                       progress=None if args.quiet else lambda line: print("  " + line, file=sys.stderr))
+    except ValueError as exc:
+        raise RecordError(str(exc)) from None
+    doc = {**res.to_dict(), "fit": fit.to_dict()}
+    return emit(args, doc, lambda: print(format_void(res)), lambda path: plot_void(res, record, path))
+
+
 def format_verify(res, params):
     """The verification as readable lines (units in the text)."""
     from .verify import COMPARE_MARGIN_M
@@ -317,6 +343,16 @@ def build_parser():
     ver.add_argument("--void-length", type=float, default=3.0,
                      help="void zone length around the sensor when the fit finds a void [m] (3.0)")
     ver.set_defaults(func=cmd_verify)
+
+    void = sub.add_parser("void", help="depth, extent and stiffness of a void from the sensors over "
+                                       "it, with the forward model and the loads of the sound track")
+    _add_record_options(void)
+    void.add_argument("--channels", help="voided channels, comma-separated (default: those the "
+                                         "elastic line does not describe or with z_void > 0.2 mm)")
+    void.add_argument("--params", default="paper-table1",
+                      help="track mass and damping of the forward model (default paper-table1)")
+    void.add_argument("--quiet", action="store_true", help="no progress lines")
+    void.set_defaults(func=cmd_void)
     return parser
 
 

@@ -847,8 +847,11 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
     if len(names) > 1:
         _agree_on_direction(passages, data, t, train, span, speed_m_s, record.source, notes)
         x = {c: float(record.sensor_x_m.get(c, np.nan)) for c in names}
-        passage, consistency = combine_passages(passages, record.sensor_x_m,
-                                                source=record.source)
+        passage, consistency, untimed = combine_passages(passages, record.sensor_x_m,
+                                                         source=record.source)
+        notes += [f"{c}: its peaks do not time the axles (pattern timing "
+                  f"{passages[c].timing_rms_m:.2f} m RMS, {passages[c].speed_m_s:.1f} m/s): left "
+                  "out of the joint passage, its position taken as given" for c in untimed]
     else:
         x, passage, consistency = {names[0]: 0.0}, passages[names[0]], {names[0]: 0.0}
     channels, zeros = [], {}
@@ -924,13 +927,15 @@ def _agree_on_direction(passages, data, t, train, span, speed_m_s, source, notes
 
     Over a void the basins are distorted and a short symmetric train may
     match either way round at that sensor; the direction is the train's, so
-    the channels' majority (ties: the best-timed channel) decides.
+    the channels' majority decides; in a tie the channel with the shallowest
+    basins (the sound track's: a void deepens and distorts them).
     """
     ways = {c: p.direction for c, p in passages.items() if not p.ambiguous_direction}
     if len(set(ways.values())) < 2:
         return
     votes = {w: sum(v == w for v in ways.values()) for w in set(ways.values())}
-    best = min(ways, key=lambda c: (-votes[ways[c]], passages[c].timing_rms_m))
+    depth = {c: np.percentile(data[c][0][data[c][1]], 99.5) for c in ways}
+    best = min(ways, key=lambda c: (-votes[ways[c]], depth[c]))
     way = ways[best]
     for c in [c for c, w in ways.items() if w != way]:
         z, usable = data[c]
@@ -1052,7 +1057,8 @@ def model_adequacy_warnings(summary, noise_m):
     return [f"the elastic line of Eq. (10) does not describe this record: residual RMS "
             f"{summary.rms_residual_m * 1e3:.4f} mm is {summary.rms_residual_m / noise_m:.0f} "
             f"times the noise level ({noise_m * 1e3:.4f} mm); loads, stiffness and z_void are "
-            "a best fit, not measurements (see trackid verify)"]
+            "a best fit, not measurements (see trackid verify; over a void, trackid void fits "
+            "the forward model with the loads of a reference-zone channel)"]
 
 
 def identifiability_warnings(channels, axles, corr, sol):

@@ -1,0 +1,392 @@
+"""Void zone from synchronous sensors: loads from the sound track, the void from the forward model.
+
+Over a void the static line of Eq. (10) is close to degenerate (a deeper void
+with a shorter L and larger loads fits the top of the basin almost as well as
+the truth), and it is also the wrong physics: the rail spans the open void,
+the unsprung masses drop into it and ring it, and the basin widens. This
+module identifies the void with the forward model of Eq. (1)-(6) itself:
+the one-beam track with the bilinear support of Eq. (1) over a void zone of
+depth z_void between ``start_m`` and ``end_m``, a foundation modulus
+k = 4 EI / L^4 (Eq. 8) for the voided zone, and the wheel loads and passage
+of the joint Eq. (10) fit held (they come from the channels the elastic line
+describes: the reference zone). Its four parameters are fitted to every
+voided channel at once by ``scipy.optimize.least_squares``, one simulation per
+evaluation.
+
+What the sensors allow is stated with the answer: the depth and the
+voided-zone stiffness come with standard errors from every sensor over the
+void, the extent (start, end) only when the standard errors say that the
+sensors pin both ends down. A single sensor pins down a depth but not where
+the void starts and ends: its basin is nearly the same whether the void
+reaches 0.3 m further ahead or behind.
+
+References
+----------
+.. [1] seeds/000, Eq. (1)-(6) and (8); Section 4 (case 2: void 3.06 mm, its
+   length estimated at 2.5-3.0 m from the wavelength of the basin) and
+   conclusion 5 (multi-point measurement for void diagnostics).
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import optimize
+
+from . import elastic
+from .verify import one_beam_track, simulate_at_sensors
+
+#: Mesh and time step of the forward model inside the fit [m], [s]: coarser than the
+#: generators' 0.05 m and 1e-4 s; halving the step moved the fitted depth by < 0.001 mm.
+FIT_DX_M = 0.1
+FIT_DT_S = 4e-4
+#: Track modelled beyond the outermost voided sensors, on each side [m]; the
+#: void must lie inside.
+WINDOW_MARGIN_M = 3.5
+#: Samples within this distance of an axle enter the fit [m].
+SAMPLE_MARGIN_M = 3.0
+#: Every k-th sample enters, k the smallest step of at least this much train travel [m].
+SAMPLE_SPACING_M = 0.03
+#: z_void is reported as identified when its standard error is below this [mm].
+DEPTH_SE_LIMIT_MM = 0.1
+#: An end of the void is reported when its standard error is below this [m].
+EXTENT_SE_LIMIT_M = 0.25
+#: A channel whose Eq. (10) z_void exceeds this sees a void [m] (the paper's
+#: settled reference track shows 0.06-0.1 mm).
+VOID_CHANNEL_Z_M = 0.2e-3
+#: Bounds of (L [m], depth [mm], centre [m], length [m]).
+LOWER = (0.3, 0.0, -np.inf, 0.3)
+UPPER = (2.0, 15.0, np.inf, 8.0)
+
+
+@dataclass(frozen=True)
+class VoidFit:
+    """The void zone identified with the forward model.
+
+    Attributes
+    ----------
+    record : str
+    channels : tuple of str
+        The voided channels fitted.
+    sensor_x_m : tuple of float
+        Their positions [m].
+    reference : tuple of str
+        Channels the loads and passage came from.
+    L_m, L_se_m : float
+        Characteristic length of the voided zone's foundation [m].
+    depth_m, depth_se_m : float
+        Void depth z_void [m].
+    start_m, start_se_m, end_m, end_se_m : float
+        Void extent along the track [m] (positions of ``sensor_x_m``).
+    extent_identified : bool
+        Whether the sensors pin both ends down (standard errors below
+        :data:`EXTENT_SE_LIMIT_M`).
+    extent_reason : str
+        Why not, in words, or what the extent rests on.
+    rms_residual_m : dict
+        Per channel, RMS of measured minus simulated [m], fitted samples.
+    eq10_rms_residual_m : dict
+        Per channel, the same for the Eq. (10) fit.
+    n_simulations : int
+    correlation : numpy.ndarray
+        Of (L, depth, start, end).
+    ei : float
+    """
+
+    record: str
+    channels: tuple
+    sensor_x_m: tuple
+    reference: tuple
+    L_m: float
+    L_se_m: float
+    depth_m: float
+    depth_se_m: float
+    start_m: float
+    start_se_m: float
+    end_m: float
+    end_se_m: float
+    extent_identified: bool
+    extent_reason: str
+    rms_residual_m: dict
+    eq10_rms_residual_m: dict
+    n_simulations: int
+    ei: float
+    warnings: tuple = ()
+    correlation: np.ndarray = field(default=None, repr=False)
+    curves: dict = field(default=None, repr=False)
+
+    @property
+    def length_m(self):
+        return self.end_m - self.start_m
+
+    @property
+    def stiffness_N_per_m(self):
+        """Rail-level stiffness of the voided zone's foundation, 8 EI / L^3 [N/m]."""
+        return float(elastic.rail_stiffness(self.ei, self.L_m))
+
+    def to_dict(self):
+        ext = ({"start_m": self.start_m, "start_se_m": self.start_se_m,
+                "end_m": self.end_m, "end_se_m": self.end_se_m,
+                "length_m": self.length_m}
+               if self.extent_identified else None)
+        return {"schema": "trackid.void/1", "record": self.record,
+                "model": "one-beam forward model, Eq. (1)-(6), void zone of constant depth",
+                "channels": list(self.channels), "sensor_x_m": list(self.sensor_x_m),
+                "loads_from": list(self.reference),
+                "z_void_mm": self.depth_m * 1e3, "z_void_se_mm": self.depth_se_m * 1e3,
+                "L_m": self.L_m, "L_se_m": self.L_se_m,
+                "stiffness_kN_per_mm": self.stiffness_N_per_m * 1e-6,
+                "extent": ext, "extent_reason": self.extent_reason,
+                "rms_residual_mm": {k: v * 1e3 for k, v in self.rms_residual_m.items()},
+                "eq10_rms_residual_mm": {k: v * 1e3 for k, v in self.eq10_rms_residual_m.items()},
+                "n_simulations": self.n_simulations, "warnings": list(self.warnings)}
+
+
+def voided_channels(fit):
+    """Channels of a fit that see a void, and those the loads came from.
+
+    A channel sees a void when the elastic line does not describe it (its
+    Eq. (10) residual exceeds the noise several times; a joint fit then took
+    the loads from other channels) or when its Eq. (10) z_void exceeds
+    :data:`VOID_CHANNEL_Z_M`.
+
+    Returns
+    -------
+    voided, reference : list of str
+    """
+    voided = [c.name for c in fit.channels if c.name not in fit.loads_from
+              or not c.describes_record or c.summary.z_void_m > VOID_CHANNEL_Z_M]
+    return voided, [c for c in fit.loads_from if c not in voided]
+
+
+def fit_void(fit, record, train, *, channels=None, params="paper-table1", dt=FIT_DT_S,
+             dx=FIT_DX_M, progress=None):
+    """Identify the void zone under ``channels`` with the forward model, loads held.
+
+    Parameters
+    ----------
+    fit : trackid.identify.FitResult
+        The joint Eq. (10) fit of ``record`` (loads, passage, zero lines).
+    record : trackid.record.Record
+    train : trackid.trains.Train
+    channels : list of str, optional
+        Voided channels to fit; default :func:`voided_channels`.
+    params : str or dict
+        Track mass and damping of the forward model.
+    dt, dx : float
+        Time step [s] and mesh size [m] of the forward model.
+    progress : callable, optional
+        Called with a short line after each simulation.
+
+    Returns
+    -------
+    VoidFit
+
+    Raises
+    ------
+    ValueError
+        When the record has no channel over a void.
+    """
+    voided, reference = voided_channels(fit)
+    names = list(channels) if channels else voided
+    if not names:
+        raise ValueError(f"{record.source}: no channel sees a void (every Eq. (10) z_void is below "
+                         f"{VOID_CHANNEL_Z_M * 1e3:g} mm and the elastic line describes every channel)")
+    by_name = {c.name: c for c in fit.channels}
+    xs = np.array([by_name[c].sensor_x_m for c in names])
+    samples, measured = _samples(fit, record, names, xs)
+    loads = np.array([a.wheel_load_N for a in fit.axles])
+    window = (xs.min() - WINDOW_MARGIN_M, xs.max() + WINDOW_MARGIN_M)
+    count = [0]
+
+    def simulated(theta):
+        L, depth_mm, centre, length = theta
+        start, end = np.clip([centre - length / 2, centre + length / 2], *window)
+        track = one_beam_track(L, ei=fit.ei, params=params, void=(depth_mm * 1e-3, start, end))[0]
+        out = simulate_at_sensors(track, train, fit.passage, loads, xs,
+                                  [record.time[i] for i in samples], dt=dt, dx=dx,
+                                  window_m=window, margin_m=WINDOW_MARGIN_M)
+        count[0] += 1
+        if progress:
+            progress(f"simulation {count[0]}: L {L:.3f} m, z_void {depth_mm:.2f} mm, "
+                     f"void {start:+.2f}..{end:+.2f} m")
+        return out
+
+    def residual_mm(theta):
+        return np.concatenate([(z - s) * 1e3 for z, s in zip(measured, simulated(theta))])
+
+    lower = np.array(LOWER, float)
+    upper = np.array(UPPER, float)
+    lower[2], upper[2] = window[0] + 0.15, window[1] - 0.15
+    # a few void lengths, one simulation each: from too short a void the rail
+    # never closes the gap and the depth has no gradient to follow
+    starts = [np.clip(t, lower + 1e-9, upper - 1e-9) for t in _starts(fit, names, measured, xs)]
+    theta0 = min(starts, key=lambda t: float(np.sum(residual_mm(t) ** 2)))
+    sol = optimize.least_squares(residual_mm, theta0,
+                                 bounds=(lower, upper), x_scale=[0.05, 0.3, 0.2, 0.2],
+                                 diff_step=1e-2, xtol=1e-3, ftol=1e-4, max_nfev=40)
+    L, depth_mm, centre, length = sol.x
+    cov = _covariance(sol.jac, sol.fun)
+    # start and end from centre and length: their covariance follows linearly
+    T = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -0.5], [0, 0, 1, 0.5]])
+    cov = T @ cov @ T.T
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        corr = cov / np.outer(se, se)
+    start, end = centre - length / 2, centre + length / 2
+    curves = dict(zip(names, zip(samples, measured, simulated(sol.x))))
+    per = np.cumsum([0] + [len(m) for m in measured])
+    rms = {c: float(np.sqrt(np.mean(sol.fun[per[k]:per[k + 1]] ** 2))) * 1e-3
+           for k, c in enumerate(names)}
+    eq10 = {c: by_name[c].summary.rms_residual_m for c in names}
+    identified, reason = extent_identifiability(se[2], se[3], xs)
+    warnings = []
+    if not 0 < se[1] <= DEPTH_SE_LIMIT_MM:
+        warnings.append(f"z_void is not identified (standard error {se[1]:.2g} mm): the simulated "
+                        "rail does not close the fitted gap, or the depth trades against the extent; "
+                        "more sensors along the void would separate them")
+    if not reference:
+        warnings.append("no channel outside the void: the loads come from the voided channel(s) "
+                        "themselves, where loads, L and z_void trade off; add a sensor in sound track "
+                        "8-10 m away (the paper's reference zone)")
+    if not sol.success:
+        warnings.append(f"the forward-model fit stopped without converging: {sol.message}")
+    for bound, name in ((0, "L"), (1, "z_void"), (3, "void length")):
+        if np.isclose(sol.x[bound], lower[bound]) or np.isclose(sol.x[bound], upper[bound]):
+            warnings.append(f"{name} at its bound {sol.x[bound]:.3g}: outside what the model allows")
+    return VoidFit(record.source, tuple(names), tuple(map(float, xs)), tuple(reference), float(L), float(se[0]),
+                   float(depth_mm) * 1e-3, float(se[1]) * 1e-3, float(start), float(se[2]),
+                   float(end), float(se[3]), identified, reason, rms, eq10, count[0], fit.ei,
+                   tuple(warnings), corr, curves)
+
+
+def extent_identifiability(start_se_m, end_se_m, sensor_x_m, *, limit_m=EXTENT_SE_LIMIT_M):
+    """Whether the void's ends are pinned down, and why (not).
+
+    Parameters
+    ----------
+    start_se_m, end_se_m : float
+        Standard errors of the fitted ends [m].
+    sensor_x_m : array_like
+        Positions of the voided sensors [m].
+
+    Returns
+    -------
+    identified : bool
+    reason : str
+    """
+    n = len(sensor_x_m)
+    worst = max(start_se_m, end_se_m)
+    if n < 2:
+        return False, ("one sensor over the void: it measures the depth, but where the void starts and "
+                       "ends trades against the depth and the stiffness (a void reaching further ahead "
+                       "or behind the sensor gives nearly the same basin); place three or more sensors "
+                       "along the void, about 1 m apart, to bound it")
+    if not worst <= limit_m:
+        return False, (f"the {n} sensors over the void leave its ends uncertain (standard error "
+                       f"{worst:.2f} m > {limit_m:g} m); add sensors towards the ends")
+    return True, f"both ends bounded by {n} sensors over the void (standard errors <= {worst:.2f} m)"
+
+
+def _samples(fit, record, names, xs):
+    """Per channel, the sample indices fitted and the measured deflection there [m]."""
+    p = fit.passage
+    by_name = {c.name: c for c in fit.channels}
+    step = max(1, int(np.ceil(SAMPLE_SPACING_M * record.sampling_rate_hz / p.speed_m_s)))
+    samples, measured = [], []
+    for name, x in zip(names, xs):
+        z = record.channels[name]
+        zero = by_name[name].zero_offset_m
+        near = np.min(np.abs(p.relative_positions(record.time, x)), axis=1) <= SAMPLE_MARGIN_M
+        rows = np.flatnonzero(near & record.valid[name] & np.isfinite(z))[::step]
+        samples.append(rows)
+        measured.append(z[rows] - zero)
+    return samples, measured
+
+
+def _starts(fit, names, measured, xs):
+    """Starts of (L, depth [mm], centre, length) from the Eq. (10) results.
+
+    The depth is the voided channels' excess peak deflection over what the
+    sound zone's line gives with the same loads; the void is centred on the
+    sensors weighted by that excess and spans them plus one, two or four
+    sleeper bays.
+    """
+    sound = [c.summary.L_m for c in fit.channels if c.name in fit.loads_from and c.name not in names]
+    L = float(np.median(sound)) if sound else 0.7
+    peak_load = max(a.wheel_load_N for a in fit.axles)
+    line_peak = float(elastic.peak_deflection(peak_load, fit.ei, L))
+    excess = np.array([max(np.percentile(m, 99.5) - line_peak, 1e-5) for m in measured])
+    centre = float(np.average(xs, weights=excess))
+    return [np.array([L, float(excess.max()) * 1e3, centre, float(np.ptp(xs)) + extra])
+            for extra in (0.6, 1.2, 2.4)]
+
+
+def _covariance(jac, r):
+    """Covariance of the parameters from the Jacobian, the residual's variance
+    scaled by n / n_eff for its lag-1 correlation (neighbouring samples of a
+    model misfit are not independent)."""
+    n, p = jac.shape
+    s2 = float(r @ r) / max(n - p, 1)
+    rho = float(np.clip(r[1:] @ r[:-1] / max(r @ r, 1e-300), 0.0, 0.99))
+    return np.linalg.pinv(jac.T @ jac) * s2 * (1 + rho) / (1 - rho)
+
+
+def format_void(v):
+    """The void fit as readable lines (units in the text)."""
+    lines = [f"record   {v.record}",
+             f"model    one-beam forward model, Eq. (1)-(6), void of constant depth; wheel loads "
+             f"and passage from {', '.join(v.reference) or 'the voided channels (no reference)'}",
+             f"sensors  {', '.join(f'{c} at {x:+.2f} m' for c, x in zip(v.channels, v.sensor_x_m))}",
+             f"z_void   {v.depth_m * 1e3:.3f} +- {v.depth_se_m * 1e3:.3f} mm",
+             f"L        {v.L_m:.3f} +- {v.L_se_m:.3f} m  (voided zone: "
+             f"{v.stiffness_N_per_m * 1e-6:.1f} kN/mm)"]
+    if v.extent_identified:
+        lines.append(f"extent   {v.start_m:+.2f} +- {v.start_se_m:.2f} m .. {v.end_m:+.2f} +- "
+                     f"{v.end_se_m:.2f} m  (length {v.length_m:.2f} m)")
+    else:
+        lines.append("extent   not reported: " + v.extent_reason)
+    lines.append("residual " + ", ".join(
+        f"{c} {v.rms_residual_m[c] * 1e3:.4f} mm (Eq. 10: {v.eq10_rms_residual_m[c] * 1e3:.4f} mm)"
+        for c in v.channels) + f"  [{v.n_simulations} simulations]")
+    lines += [f"warning  {w}" for w in v.warnings]
+    return "\n".join(lines)
+
+
+def plot_void(v, record, path=None):
+    """Measured and simulated deflection per voided sensor, and the void along the track."""
+    import matplotlib.pyplot as plt
+
+    from .plotting import finish
+
+    n = len(v.channels)
+    fig, axes = plt.subplots(n + 1, 1, figsize=(9, 2.2 * (n + 1)), squeeze=False)
+    axes = axes[:, 0]
+    for ax, c in zip(axes, v.channels):
+        rows, measured, simulated = v.curves[c]
+        t = record.time[rows]
+        ax.plot(t, measured * 1e3, ".", ms=1.5, color="0.5", label="measured")
+        ax.plot(t, simulated * 1e3, ".", ms=1.0, color="C2", label="forward model, fitted void")
+        ax.invert_yaxis()
+        ax.set_ylabel(f"{c} [mm]")
+        ax.set_title(f"{c} at {v.sensor_x_m[v.channels.index(c)]:+.2f} m: residual RMS "
+                     f"{v.rms_residual_m[c] * 1e3:.3f} mm", fontsize=8)
+    axes[0].legend(loc="lower right", fontsize=7, markerscale=6)
+    axes[n - 1].set_xlabel("time [s]")
+    ax = axes[-1]
+    if v.extent_identified:
+        ax.fill_between([v.start_m, v.end_m], 0, v.depth_m * 1e3, color="C3", alpha=0.3,
+                        label=f"void {v.depth_m * 1e3:.2f} mm")
+    else:   # the model's extent, drawn as an outline: the sensors do not confirm it
+        ax.plot([v.start_m, v.start_m, v.end_m, v.end_m], [0, v.depth_m * 1e3, v.depth_m * 1e3, 0],
+                color="C3", ls="--", label=f"void {v.depth_m * 1e3:.2f} mm (extent not identified)")
+    if v.extent_identified:
+        for x, se in ((v.start_m, v.start_se_m), (v.end_m, v.end_se_m)):
+            ax.axvspan(x - 2 * se, x + 2 * se, color="C3", alpha=0.15)
+    for x in v.sensor_x_m:
+        ax.axvline(x, color="k", lw=0.8, ls=":")
+    ax.invert_yaxis()
+    ax.set_xlabel("track position [m] (sensors dotted" + ("" if v.extent_identified else
+                                                           "; extent not identified") + ")")
+    ax.set_ylabel("z_void [mm]")
+    ax.legend(loc="lower right", fontsize=7)
+    fig.tight_layout()
+    return finish(fig, path)
