@@ -890,6 +890,7 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
                      + ", ".join(f"{c} {w:.3f}" for c, w in zip(names, weights))
                      + " (inverse of each channel's residual level fitted alone)")
         sound = level <= MAX_RESIDUAL_TO_NOISE * np.array([noise[c] for c in names])
+        sound &= _loads_agree(alone, train.nominal_wheel_loads_N[passage.axle_order], sound)
     loads, loads_from = None, names
     if len(names) > 1 and sound.any() and not sound.all():
         # loads from the sound track, voids from the voided one: channels the
@@ -902,8 +903,8 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
         passage, loads = first.passage, first.F_kN
         loads_from = [names[c] for c in keep]
         notes.append("loads and passage from channel(s) " + ", ".join(names[c] for c in keep)
-                     + " (the elastic line describes them); the other channel(s) fitted with "
-                     "those loads held")
+                     + " (the elastic line describes them and their loads agree); the other "
+                     "channel(s) fitted with those loads held")
     sol = solve_eq10(t, channels, passage, groups, ei=ei, multiple=window, prior=prior,
                      L_start=L_start, loads_kN=loads, fix_kinematics=loads is not None)
     if loads is not None:
@@ -920,6 +921,29 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
                    noise, consistency, alone, ei=ei, window=window,
                    sleeper_spacing_m=sleeper_spacing_m, zeros=zeros, notes=notes,
                    channels=channels, loads_from=loads_from)
+
+
+#: Channels whose loads fitted alone differ by more than this ratio disagree.
+LOAD_AGREEMENT = 1.15
+
+
+def _loads_agree(alone, nominal_N, adequate):
+    """Which channels' loads, each fitted alone, agree with the most plausible one's.
+
+    Over a void of a sleeper or two the static line fits the deepened basin
+    with the right L and loads two or three times too large, as closely as the
+    sound track's basin: the residual cannot tell the channels apart, but the
+    loads are the same wheels'. The channel whose loads are nearest the
+    catalogue's nominal ones (median ratio nearest 1) anchors; channels whose
+    median load ratio to it is within :data:`LOAD_AGREEMENT` agree with it.
+    """
+    ok = np.isfinite(nominal_N) & (nominal_N > 0)
+    if not ok.any() or not adequate.any():
+        return np.ones(len(alone), bool)
+    ratio = np.array([np.median(a.F_kN[ok] * 1e3 / nominal_N[ok]) for a in alone])
+    ratio = np.where(ratio > 0, ratio, np.nan)
+    anchor = np.nanargmin(np.where(adequate, np.abs(np.log(ratio)), np.inf))
+    return np.abs(np.log(ratio / ratio[anchor])) <= np.log(LOAD_AGREEMENT)
 
 
 def _agree_on_direction(passages, data, t, train, span, speed_m_s, source, notes):
