@@ -117,3 +117,18 @@ def test_cli_void_reproduces_the_papers_case_2_from_the_dynamic_pair(capsys, tmp
     assert doc["stiffness_kN_per_mm"] < ref["summary"]["stiffness_kN_per_mm"]
     assert doc["extent"] is None and "one sensor" in doc["extent_reason"]
     assert (tmp_path / "v.png").stat().st_size > 0
+
+
+def test_three_sensors_give_the_depth_profile_of_a_tapered_void():
+    """Hanging sleepers whose gaps grow from 1 mm to 3 mm along the void: the
+    linear profile fitted from three sensors finds the taper at both ends."""
+    void = {"start_m": -1.5, "end_m": 1.5, "depth_m": 1e-3, "depth_end_m": 3e-3}
+    rec, train, truth = _case("RBDe560", support="sleepers", void=void, sensors=[-1.0, 0.0, 1.0],
+                              speed=25.0, seed=11)
+    v = fit_void(fit_record(rec, train), rec, train)
+    assert v.profile == "linear"
+    # the sleepers' gaps sample the taper at their seats, 0.3 m inside each end
+    assert v.depth_start_m == pytest.approx(1e-3, abs=0.3e-3)
+    assert v.depth_end_m == pytest.approx(3e-3, abs=0.3e-3)
+    assert v.depth_end_m - v.depth_start_m > 5 * np.hypot(v.depth_start_se_m, v.depth_end_se_m)
+    assert v.to_dict()["depth_profile"]["depth_end_mm"] == pytest.approx(v.depth_end_m * 1e3)

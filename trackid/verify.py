@@ -97,8 +97,9 @@ def one_beam_track(L_m, *, ei, params="paper-table1", void=None):
         Named set of :data:`trackid.params.TRACK_PARAMETERS` (or a dict) giving
         the track mass and foundation damping (SI).
     void : tuple of float, optional
-        (depth, start, end) of a void zone: z_void of Eq. (1) [m] between two
-        track positions [m].
+        (depth, start, end[, depth at the end]) of a void zone: z_void of
+        Eq. (1) [m] between two track positions [m], constant or varying
+        linearly to the depth at the end [m].
 
     Returns
     -------
@@ -110,8 +111,9 @@ def one_beam_track(L_m, *, ei, params="paper-table1", void=None):
     p["ei"] = ei
     p["foundation_modulus"] = float(elastic.foundation_modulus(ei, L_m))
     gap = None
-    if void is not None and void[0] > 0:
-        gap = void_zone(start_m=void[1], end_m=void[2], depth_m=void[0])
+    if void is not None and max(void[0], void[-1]) > 0:
+        gap = void_zone(start_m=void[1], end_m=void[2], depth_m=void[0],
+                        depth_end_m=void[3] if len(void) > 3 else None)
     return OneBeamTrack.from_parameters(p, void_depth=gap), p
 
 

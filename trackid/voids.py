@@ -47,6 +47,8 @@ SAMPLE_MARGIN_M = 3.0
 SAMPLE_SPACING_M = 0.03
 #: z_void is reported as identified when its standard error is below this [mm].
 DEPTH_SE_LIMIT_MM = 0.1
+#: Voided sensors from which a depth profile (linear along the void) is fitted.
+MIN_SENSORS_FOR_PROFILE = 3
 #: An end of the void is reported when its standard error is below this [m].
 EXTENT_SE_LIMIT_M = 0.25
 #: A channel whose Eq. (10) z_void exceeds this sees a void [m] (the paper's
@@ -73,7 +75,7 @@ class VoidFit:
     L_m, L_se_m : float
         Characteristic length of the voided zone's foundation [m].
     depth_m, depth_se_m : float
-        Void depth z_void [m].
+        Void depth z_void [m], the mean over the extent for a linear profile.
     start_m, start_se_m, end_m, end_se_m : float
         Void extent along the track [m] (positions of ``sensor_x_m``).
     extent_identified : bool
@@ -86,8 +88,12 @@ class VoidFit:
     eq10_rms_residual_m : dict
         Per channel, the same for the Eq. (10) fit.
     n_simulations : int
+    profile : str
+        ``"constant"`` or ``"linear"`` depth along the void.
+    depth_start_m, depth_start_se_m, depth_end_m, depth_end_se_m : float
+        Depth at each end of the void [m] (equal for a constant profile).
     correlation : numpy.ndarray
-        Of (L, depth, start, end).
+        Of (L, depth at start, depth at end, mean depth, start, end).
     ei : float
     """
 
@@ -109,6 +115,11 @@ class VoidFit:
     eq10_rms_residual_m: dict
     n_simulations: int
     ei: float
+    profile: str = "constant"
+    depth_start_m: float = float("nan")
+    depth_start_se_m: float = float("nan")
+    depth_end_m: float = float("nan")
+    depth_end_se_m: float = float("nan")
     warnings: tuple = ()
     correlation: np.ndarray = field(default=None, repr=False)
     curves: dict = field(default=None, repr=False)
@@ -127,8 +138,14 @@ class VoidFit:
                 "end_m": self.end_m, "end_se_m": self.end_se_m,
                 "length_m": self.length_m}
                if self.extent_identified else None)
+        profile = ({"depth_start_mm": self.depth_start_m * 1e3,
+                    "depth_start_se_mm": self.depth_start_se_m * 1e3,
+                    "depth_end_mm": self.depth_end_m * 1e3,
+                    "depth_end_se_mm": self.depth_end_se_m * 1e3}
+                   if self.profile == "linear" else None)
         return {"schema": "trackid.void/1", "record": self.record,
-                "model": "one-beam forward model, Eq. (1)-(6), void zone of constant depth",
+                "model": f"one-beam forward model, Eq. (1)-(6), void zone of {self.profile} depth",
+                "depth_profile": profile,
                 "channels": list(self.channels), "sensor_x_m": list(self.sensor_x_m),
                 "loads_from": list(self.reference),
                 "z_void_mm": self.depth_m * 1e3, "z_void_se_mm": self.depth_se_m * 1e3,
@@ -157,8 +174,8 @@ def voided_channels(fit):
     return voided, [c for c in fit.loads_from if c not in voided]
 
 
-def fit_void(fit, record, train, *, channels=None, params="paper-table1", dt=FIT_DT_S,
-             dx=FIT_DX_M, progress=None):
+def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-table1",
+             dt=FIT_DT_S, dx=FIT_DX_M, progress=None):
     """Identify the void zone under ``channels`` with the forward model, loads held.
 
     Parameters
@@ -169,6 +186,10 @@ def fit_void(fit, record, train, *, channels=None, params="paper-table1", dt=FIT
     train : trackid.trains.Train
     channels : list of str, optional
         Voided channels to fit; default :func:`voided_channels`.
+    profile : {"constant", "linear"}, optional
+        Depth along the void: one depth, or a depth at each end varying
+        linearly between them; default linear from
+        :data:`MIN_SENSORS_FOR_PROFILE` voided sensors on, else constant.
     params : str or dict
         Track mass and damping of the forward model.
     dt, dx : float
@@ -195,52 +216,62 @@ def fit_void(fit, record, train, *, channels=None, params="paper-table1", dt=FIT
     samples, measured = _samples(fit, record, names, xs)
     loads = np.array([a.wheel_load_N for a in fit.axles])
     window = (xs.min() - WINDOW_MARGIN_M, xs.max() + WINDOW_MARGIN_M)
+    profile = profile or ("linear" if len(names) >= MIN_SENSORS_FOR_PROFILE else "constant")
+    linear = profile == "linear"
     count = [0]
 
-    def simulated(theta):
-        L, depth_mm, centre, length = theta
+    def void_of(theta):
+        """(depth at start [m], depth at end [m], start [m], end [m]) of a parameter vector."""
+        d0, d1 = (theta[1], theta[2]) if linear else (theta[1], theta[1])
+        centre, length = theta[-2:]
         start, end = np.clip([centre - length / 2, centre + length / 2], *window)
-        track = one_beam_track(L, ei=fit.ei, params=params, void=(depth_mm * 1e-3, start, end))[0]
+        return d0 * 1e-3, d1 * 1e-3, start, end
+
+    def simulated(theta):
+        d0, d1, start, end = void_of(theta)
+        track = one_beam_track(theta[0], ei=fit.ei, params=params, void=(d0, start, end, d1))[0]
         out = simulate_at_sensors(track, train, fit.passage, loads, xs,
                                   [record.time[i] for i in samples], dt=dt, dx=dx,
                                   window_m=window, margin_m=WINDOW_MARGIN_M)
         count[0] += 1
         if progress:
-            progress(f"simulation {count[0]}: L {L:.3f} m, z_void {depth_mm:.2f} mm, "
-                     f"void {start:+.2f}..{end:+.2f} m")
+            progress(f"simulation {count[0]}: L {theta[0]:.3f} m, z_void {d0 * 1e3:.2f}"
+                     + (f"..{d1 * 1e3:.2f}" if linear else "") + f" mm, void {start:+.2f}..{end:+.2f} m")
         return out
 
     def residual_mm(theta):
         return np.concatenate([(z - s) * 1e3 for z, s in zip(measured, simulated(theta))])
 
-    lower = np.array(LOWER, float)
-    upper = np.array(UPPER, float)
-    lower[2], upper[2] = window[0] + 0.15, window[1] - 0.15
+    pick = [0, 1, 1, 2, 3] if linear else [0, 1, 2, 3]   # from (L, depth, centre, length)
+    lower, upper = np.array(LOWER, float)[pick], np.array(UPPER, float)[pick]
+    lower[-2], upper[-2] = window[0] + 0.15, window[1] - 0.15
     # a few void lengths, one simulation each: from too short a void the rail
     # never closes the gap and the depth has no gradient to follow
-    starts = [np.clip(t, lower + 1e-9, upper - 1e-9) for t in _starts(fit, names, measured, xs)]
+    starts = [np.clip(t[pick], lower + 1e-9, upper - 1e-9) for t in _starts(fit, names, measured, xs)]
     theta0 = min(starts, key=lambda t: float(np.sum(residual_mm(t) ** 2)))
-    sol = optimize.least_squares(residual_mm, theta0,
-                                 bounds=(lower, upper), x_scale=[0.05, 0.3, 0.2, 0.2],
+    sol = optimize.least_squares(residual_mm, theta0, bounds=(lower, upper),
+                                 x_scale=np.array([0.05, 0.3, 0.2, 0.2])[pick],
                                  diff_step=1e-2, xtol=1e-3, ftol=1e-4, max_nfev=40)
-    L, depth_mm, centre, length = sol.x
-    cov = _covariance(sol.jac, sol.fun)
-    # start and end from centre and length: their covariance follows linearly
-    T = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -0.5], [0, 0, 1, 0.5]])
-    cov = T @ cov @ T.T
+    # (L, depth at start, depth at end, mean depth, start, end) are linear in the parameters
+    T = np.zeros((6, sol.x.size))
+    T[0, 0] = 1
+    T[1, 1], T[2, 2 if linear else 1] = 1, 1
+    T[3] = 0.5 * (T[1] + T[2])
+    T[4, -2:], T[5, -2:] = (1, -0.5), (1, 0.5)
+    L, d0, d1, depth_mm, start, end = T @ sol.x
+    cov = T @ _covariance(sol.jac, sol.fun) @ T.T
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
     with np.errstate(divide="ignore", invalid="ignore"):
         corr = cov / np.outer(se, se)
-    start, end = centre - length / 2, centre + length / 2
     curves = dict(zip(names, zip(samples, measured, simulated(sol.x))))
     per = np.cumsum([0] + [len(m) for m in measured])
     rms = {c: float(np.sqrt(np.mean(sol.fun[per[k]:per[k + 1]] ** 2))) * 1e-3
            for k, c in enumerate(names)}
     eq10 = {c: by_name[c].summary.rms_residual_m for c in names}
-    identified, reason = extent_identifiability(se[2], se[3], xs)
+    identified, reason = extent_identifiability(se[4], se[5], xs)
     warnings = []
-    if not 0 < se[1] <= DEPTH_SE_LIMIT_MM:
-        warnings.append(f"z_void is not identified (standard error {se[1]:.2g} mm): the simulated "
+    if not 0 < se[3] <= DEPTH_SE_LIMIT_MM:
+        warnings.append(f"z_void is not identified (standard error {se[3]:.2g} mm): the simulated "
                         "rail does not close the fitted gap, or the depth trades against the extent; "
                         "more sensors along the void would separate them")
     if not reference:
@@ -249,13 +280,15 @@ def fit_void(fit, record, train, *, channels=None, params="paper-table1", dt=FIT
                         "8-10 m away (the paper's reference zone)")
     if not sol.success:
         warnings.append(f"the forward-model fit stopped without converging: {sol.message}")
-    for bound, name in ((0, "L"), (1, "z_void"), (3, "void length")):
-        if np.isclose(sol.x[bound], lower[bound]) or np.isclose(sol.x[bound], upper[bound]):
-            warnings.append(f"{name} at its bound {sol.x[bound]:.3g}: outside what the model allows")
-    return VoidFit(record.source, tuple(names), tuple(map(float, xs)), tuple(reference), float(L), float(se[0]),
-                   float(depth_mm) * 1e-3, float(se[1]) * 1e-3, float(start), float(se[2]),
-                   float(end), float(se[3]), identified, reason, rms, eq10, count[0], fit.ei,
-                   tuple(warnings), corr, curves)
+    names_p = ["L", "z_void"] + (["z_void at the end"] if linear else []) + ["centre", "void length"]
+    for k, name in enumerate(names_p):
+        if name != "centre" and (np.isclose(sol.x[k], lower[k]) or np.isclose(sol.x[k], upper[k])):
+            warnings.append(f"{name} at its bound {sol.x[k]:.3g}: outside what the model allows")
+    return VoidFit(record.source, tuple(names), tuple(map(float, xs)), tuple(reference),
+                   float(L), float(se[0]), float(depth_mm) * 1e-3, float(se[3]) * 1e-3,
+                   float(start), float(se[4]), float(end), float(se[5]), identified, reason,
+                   rms, eq10, count[0], fit.ei, profile, float(d0) * 1e-3, float(se[1]) * 1e-3,
+                   float(d1) * 1e-3, float(se[2]) * 1e-3, tuple(warnings), corr, curves)
 
 
 def extent_identifiability(start_se_m, end_se_m, sensor_x_m, *, limit_m=EXTENT_SE_LIMIT_M):
@@ -336,7 +369,11 @@ def format_void(v):
              f"model    one-beam forward model, Eq. (1)-(6), void of constant depth; wheel loads "
              f"and passage from {', '.join(v.reference) or 'the voided channels (no reference)'}",
              f"sensors  {', '.join(f'{c} at {x:+.2f} m' for c, x in zip(v.channels, v.sensor_x_m))}",
-             f"z_void   {v.depth_m * 1e3:.3f} +- {v.depth_se_m * 1e3:.3f} mm",
+             f"z_void   {v.depth_m * 1e3:.3f} +- {v.depth_se_m * 1e3:.3f} mm"
+             + (f" (mean; {v.depth_start_m * 1e3:.2f} +- {v.depth_start_se_m * 1e3:.2f} mm at the "
+                f"start, {v.depth_end_m * 1e3:.2f} +- {v.depth_end_se_m * 1e3:.2f} mm at the end)"
+                if v.profile == "linear" else
+                f" (one depth: a profile needs {MIN_SENSORS_FOR_PROFILE} or more sensors along the void)"),
              f"L        {v.L_m:.3f} +- {v.L_se_m:.3f} m  (voided zone: "
              f"{v.stiffness_N_per_m * 1e-6:.1f} kN/mm)"]
     if v.extent_identified:
@@ -372,11 +409,12 @@ def plot_void(v, record, path=None):
     axes[0].legend(loc="lower right", fontsize=7, markerscale=6)
     axes[n - 1].set_xlabel("time [s]")
     ax = axes[-1]
+    depth = np.array([v.depth_start_m, v.depth_end_m]) * 1e3
     if v.extent_identified:
-        ax.fill_between([v.start_m, v.end_m], 0, v.depth_m * 1e3, color="C3", alpha=0.3,
-                        label=f"void {v.depth_m * 1e3:.2f} mm")
+        ax.fill_between([v.start_m, v.end_m], 0, depth, color="C3", alpha=0.3,
+                        label=f"void, mean {v.depth_m * 1e3:.2f} mm")
     else:   # the model's extent, drawn as an outline: the sensors do not confirm it
-        ax.plot([v.start_m, v.start_m, v.end_m, v.end_m], [0, v.depth_m * 1e3, v.depth_m * 1e3, 0],
+        ax.plot([v.start_m, v.start_m, v.end_m, v.end_m], [0, depth[0], depth[1], 0],
                 color="C3", ls="--", label=f"void {v.depth_m * 1e3:.2f} mm (extent not identified)")
     if v.extent_identified:
         for x, se in ((v.start_m, v.start_se_m), (v.end_m, v.end_se_m)):

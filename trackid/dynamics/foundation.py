@@ -51,25 +51,36 @@ def bilinear_reaction(z, z_dot, *, modulus, damping, void_depth):
 
 @dataclass(frozen=True)
 class VoidZone:
-    """A void of constant depth under the sleepers between two track positions.
+    """A void under the sleepers between two track positions.
 
-    Calling it gives z_void(x) [m]: ``depth_m`` for start_m <= x < end_m, else 0.
-    Sum several zones (``lambda x: a(x) + b(x)``) for a longer profile.
+    Calling it gives z_void(x) [m] for start_m <= x < end_m, else 0: ``depth_m``
+    throughout, or, with ``depth_end_m``, varying linearly from ``depth_m`` at
+    the start to ``depth_end_m`` at the end (a tapered void). Sum several zones
+    (``lambda x: a(x) + b(x)``) for another profile.
     """
 
     start_m: float
     end_m: float
     depth_m: float
+    depth_end_m: float | None = None
 
     def __post_init__(self):
         if not self.end_m > self.start_m:
             raise ValueError(f"void zone end {self.end_m} m must lie after its start {self.start_m} m")
-        if self.depth_m < 0:
-            raise ValueError(f"void depth must be >= 0, got {self.depth_m} m")
+        if self.depth_m < 0 or (self.depth_end_m is not None and self.depth_end_m < 0):
+            raise ValueError(f"void depth must be >= 0, got {self.depth_m} m and {self.depth_end_m} m")
+
+    def depth_at(self, x):
+        """Depth of the profile at x, inside the zone or not [m]."""
+        x = np.asarray(x, float)
+        if self.depth_end_m is None:
+            return np.full(x.shape, self.depth_m)
+        u = np.clip((x - self.start_m) / (self.end_m - self.start_m), 0.0, 1.0)
+        return self.depth_m + (self.depth_end_m - self.depth_m) * u
 
     def __call__(self, x):
         x = np.asarray(x, float)
-        return np.where((x >= self.start_m) & (x < self.end_m), self.depth_m, 0.0)
+        return np.where((x >= self.start_m) & (x < self.end_m), self.depth_at(x), 0.0)
 
     def cells(self, x, h):
         """Voided share of the cells [x - h/2, x + h/2] [-], and their gap [m].
@@ -81,7 +92,7 @@ class VoidZone:
         x, h = np.asarray(x, float), np.asarray(h, float)
         overlap = np.minimum(x + h / 2, self.end_m) - np.maximum(x - h / 2, self.start_m)
         share = np.clip(overlap / h, 0.0, 1.0)
-        return share, np.where(share > 0, self.depth_m, 0.0)
+        return share, np.where(share > 0, self.depth_at(x), 0.0)
 
     @property
     def extent_m(self):
@@ -89,9 +100,10 @@ class VoidZone:
         return (self.start_m, self.end_m)
 
 
-def void_zone(*, start_m, end_m, depth_m):
+def void_zone(*, start_m, end_m, depth_m, depth_end_m=None):
     """z_void(x) of one voided zone (see :class:`VoidZone`)."""
-    return VoidZone(float(start_m), float(end_m), float(depth_m))
+    return VoidZone(float(start_m), float(end_m), float(depth_m),
+                    None if depth_end_m is None else float(depth_end_m))
 
 
 @dataclass(frozen=True)
