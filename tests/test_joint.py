@@ -95,3 +95,23 @@ def test_dynamic_two_sensor_example_takes_loads_from_the_sound_track(catalogue):
         truth["channels"]["ref"]["stiffness_kN_per_mm"], rel=0.03)
     assert any(n.startswith("loads and passage from channel(s) ref") for n in res.notes)
     assert any(w.startswith("channel void: the elastic line") for w in res.warnings)
+
+
+def test_loads_come_from_the_channel_whose_loads_are_plausible():
+    """Over two hanging sleepers Eq. (10) fits each voided channel alone with the
+    right L and loads two to three times too large, as closely as the reference
+    channel: the residual cannot tell them apart, the loads can."""
+    from trackid.trains import Train, load_train
+
+    full = load_train("RBDe560")
+    train = Train("RBDe560-1", "first vehicle", full.source, full.vehicles[:1])
+    F = train.nominal_wheel_loads_N * np.random.default_rng(2).uniform(0.92, 1.08, train.n_axles)
+    rec, truth = synth.voided_zone_record(
+        train, speed_m_s=33.0, wheel_loads_N=F, support="sleepers", seed=2,
+        void={"start_m": -0.9, "end_m": 0.3, "depth_m": 2.4e-3}, sensors=[-0.7, -0.3, 0.1])
+    alone = fit_record(rec, train, channel="v1")
+    assert np.median([a.wheel_load_N for a in alone.axles] / F) > 1.5     # the trap
+    joint = fit_record(rec, train)
+    assert joint.loads_from == ("ref",)
+    loads = np.array([a.wheel_load_N for a in joint.axles])
+    assert np.sqrt(np.mean((loads / F - 1) ** 2)) < 0.02
