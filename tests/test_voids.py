@@ -132,3 +132,20 @@ def test_three_sensors_give_the_depth_profile_of_a_tapered_void():
     assert v.depth_end_m == pytest.approx(3e-3, abs=0.3e-3)
     assert v.depth_end_m - v.depth_start_m > 5 * np.hypot(v.depth_start_se_m, v.depth_end_se_m)
     assert v.to_dict()["depth_profile"]["depth_end_mm"] == pytest.approx(v.depth_end_m * 1e3)
+
+
+def test_a_gap_the_rail_never_closes_gives_a_lower_bound_not_a_depth():
+    """Two hanging sleepers 8 mm above the ballast: the rail deflects about 2 mm and
+    never reaches them, so any gap beyond that fits the record. The fit must say
+    so and bound the depth from below instead of returning a number."""
+    void = {"start_m": -0.9, "end_m": 0.3, "depth_m": 8e-3}
+    rec, train, truth = _case("RBDe560", support="sleepers", void=void, sensors=[-0.3],
+                              speed=33.0, seed=5)
+    v = fit_void(fit_record(rec, train), rec, train)
+    assert not v.depth_identified
+    deepest = float(np.max(rec.channels["v0"]))
+    assert v.depth_lower_bound_m == pytest.approx(deepest, rel=0.02)
+    assert v.depth_lower_bound_m < void["depth_m"]
+    doc = v.to_dict()
+    assert doc["z_void_mm"] is None and doc["z_void_lower_bound_mm"] == pytest.approx(deepest * 1e3, rel=0.02)
+    assert any("at least" in w for w in v.warnings)

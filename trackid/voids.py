@@ -49,6 +49,8 @@ SAMPLE_SPACING_M = 0.03
 DEPTH_SE_LIMIT_MM = 0.1
 #: Voided sensors from which a depth profile (linear along the void) is fitted.
 MIN_SENSORS_FOR_PROFILE = 3
+#: The depth at an end of a linear profile is kept when its standard error is below this [mm].
+PROFILE_SE_LIMIT_MM = 0.25
 #: An end of the void is reported when its standard error is below this [m].
 EXTENT_SE_LIMIT_M = 0.25
 #: A channel whose Eq. (10) z_void exceeds this sees a void [m] (the paper's
@@ -92,6 +94,11 @@ class VoidFit:
         ``"constant"`` or ``"linear"`` depth along the void.
     depth_start_m, depth_start_se_m, depth_end_m, depth_end_se_m : float
         Depth at each end of the void [m] (equal for a constant profile).
+    depth_identified : bool
+        Whether the standard error of the depth is below :data:`DEPTH_SE_LIMIT_MM`.
+    depth_lower_bound_m : float
+        When the rail never closes the gap: the deepest deflection measured
+        over the void, which the depth is at least [m] (NaN otherwise).
     correlation : numpy.ndarray
         Of (L, depth at start, depth at end, mean depth, start, end).
     ei : float
@@ -120,7 +127,10 @@ class VoidFit:
     depth_start_se_m: float = float("nan")
     depth_end_m: float = float("nan")
     depth_end_se_m: float = float("nan")
+    depth_identified: bool = True
+    depth_lower_bound_m: float = float("nan")
     warnings: tuple = ()
+    notes: tuple = ()
     correlation: np.ndarray = field(default=None, repr=False)
     curves: dict = field(default=None, repr=False)
 
@@ -148,13 +158,18 @@ class VoidFit:
                 "depth_profile": profile,
                 "channels": list(self.channels), "sensor_x_m": list(self.sensor_x_m),
                 "loads_from": list(self.reference),
-                "z_void_mm": self.depth_m * 1e3, "z_void_se_mm": self.depth_se_m * 1e3,
+                "z_void_mm": self.depth_m * 1e3 if self.depth_identified else None,
+                "z_void_se_mm": self.depth_se_m * 1e3 if self.depth_identified else None,
+                "z_void_identified": self.depth_identified,
+                "z_void_lower_bound_mm": (None if np.isnan(self.depth_lower_bound_m)
+                                          else self.depth_lower_bound_m * 1e3),
                 "L_m": self.L_m, "L_se_m": self.L_se_m,
                 "stiffness_kN_per_mm": self.stiffness_N_per_m * 1e-6,
                 "extent": ext, "extent_reason": self.extent_reason,
                 "rms_residual_mm": {k: v * 1e3 for k, v in self.rms_residual_m.items()},
                 "eq10_rms_residual_mm": {k: v * 1e3 for k, v in self.eq10_rms_residual_m.items()},
-                "n_simulations": self.n_simulations, "warnings": list(self.warnings)}
+                "n_simulations": self.n_simulations, "warnings": list(self.warnings),
+                "notes": list(self.notes)}
 
 
 def voided_channels(fit):
@@ -242,25 +257,38 @@ def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-t
     def residual_mm(theta):
         return np.concatenate([(z - s) * 1e3 for z, s in zip(measured, simulated(theta))])
 
-    pick = [0, 1, 1, 2, 3] if linear else [0, 1, 2, 3]   # from (L, depth, centre, length)
-    lower, upper = np.array(LOWER, float)[pick], np.array(UPPER, float)[pick]
-    lower[-2], upper[-2] = window[0] + 0.15, window[1] - 0.15
+    def solve(starts):
+        """Least squares from the best of ``starts`` (L, depth, centre, length); the
+        solution, its bounds, and the map T to (L, depth at start, at end, mean, start, end)."""
+        pick = [0, 1, 1, 2, 3] if linear else [0, 1, 2, 3]
+        lower, upper = np.array(LOWER, float)[pick], np.array(UPPER, float)[pick]
+        lower[-2], upper[-2] = window[0] + 0.15, window[1] - 0.15
+        starts = [np.clip(np.asarray(t)[pick], lower + 1e-9, upper - 1e-9) for t in starts]
+        theta0 = min(starts, key=lambda t: float(np.sum(residual_mm(t) ** 2)))
+        sol = optimize.least_squares(residual_mm, theta0, bounds=(lower, upper),
+                                     x_scale=np.array([0.05, 0.3, 0.2, 0.2])[pick],
+                                     diff_step=1e-2, xtol=1e-3, ftol=1e-4, max_nfev=40)
+        T = np.zeros((6, sol.x.size))
+        T[0, 0] = 1
+        T[1, 1], T[2, 2 if linear else 1] = 1, 1
+        T[3] = 0.5 * (T[1] + T[2])
+        T[4, -2:], T[5, -2:] = (1, -0.5), (1, 0.5)
+        cov = T @ _covariance(sol.jac, sol.fun) @ T.T
+        return sol, lower, upper, T @ sol.x, cov
+
     # a few void lengths, one simulation each: from too short a void the rail
     # never closes the gap and the depth has no gradient to follow
-    starts = [np.clip(t[pick], lower + 1e-9, upper - 1e-9) for t in _starts(fit, names, measured, xs)]
-    theta0 = min(starts, key=lambda t: float(np.sum(residual_mm(t) ** 2)))
-    sol = optimize.least_squares(residual_mm, theta0, bounds=(lower, upper),
-                                 x_scale=np.array([0.05, 0.3, 0.2, 0.2])[pick],
-                                 diff_step=1e-2, xtol=1e-3, ftol=1e-4, max_nfev=40)
-    # (L, depth at start, depth at end, mean depth, start, end) are linear in the parameters
-    T = np.zeros((6, sol.x.size))
-    T[0, 0] = 1
-    T[1, 1], T[2, 2 if linear else 1] = 1, 1
-    T[3] = 0.5 * (T[1] + T[2])
-    T[4, -2:], T[5, -2:] = (1, -0.5), (1, 0.5)
-    L, d0, d1, depth_mm, start, end = T @ sol.x
-    cov = T @ _covariance(sol.jac, sol.fun) @ T.T
+    sol, lower, upper, est, cov = solve(_starts(fit, names, measured, xs))
+    notes = []
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    if linear and not all(0 < e <= PROFILE_SE_LIMIT_MM for e in se[1:3]):
+        notes.append(f"depth profile not identified (standard errors {se[1]:.2g} and {se[2]:.2g} mm "
+                     "at the ends): one depth fitted")
+        linear, profile = False, "constant"
+        sol, lower, upper, est, cov = solve([[est[0], est[3], 0.5 * (est[4] + est[5]),
+                                              est[5] - est[4]]])
+        se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    L, d0, d1, depth_mm, start, end = est
     with np.errstate(divide="ignore", invalid="ignore"):
         corr = cov / np.outer(se, se)
     curves = dict(zip(names, zip(samples, measured, simulated(sol.x))))
@@ -270,10 +298,22 @@ def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-t
     eq10 = {c: by_name[c].summary.rms_residual_m for c in names}
     identified, reason = extent_identifiability(se[4], se[5], xs)
     warnings = []
-    if not 0 < se[3] <= DEPTH_SE_LIMIT_MM:
-        warnings.append(f"z_void is not identified (standard error {se[3]:.2g} mm): the simulated "
-                        "rail does not close the fitted gap, or the depth trades against the extent; "
-                        "more sensors along the void would separate them")
+    depth_identified = bool(0 < se[3] <= DEPTH_SE_LIMIT_MM)
+    bound = float("nan")
+    if not depth_identified:
+        # closing by less than the depth's tolerance is the same record as not closing
+        closes = any(np.any(sim > (d0 + (d1 - d0) * (x - start) / max(end - start, 1e-9)
+                                   + DEPTH_SE_LIMIT_MM) * 1e-3)
+                     for (_, _, sim), x in zip(curves.values(), xs))
+        if closes:
+            warnings.append(f"z_void is not identified (standard error {se[3]:.2g} mm): the depth "
+                            "trades against the extent; more sensors along the void would separate them")
+        else:
+            # the rail never reached the gap: any depth beyond its deepest deflection fits
+            bound = max(float(np.max(m)) for m in measured)
+            warnings.append(f"z_void is not identified: the rail does not close the gap at the sensors "
+                            f"under these loads, so any depth of at least {bound * 1e3:.2f} mm (the "
+                            "deepest deflection measured over the void) fits")
     if not reference:
         warnings.append("no channel outside the void: the loads come from the voided channel(s) "
                         "themselves, where loads, L and z_void trade off; add a sensor in sound track "
@@ -288,7 +328,8 @@ def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-t
                    float(L), float(se[0]), float(depth_mm) * 1e-3, float(se[3]) * 1e-3,
                    float(start), float(se[4]), float(end), float(se[5]), identified, reason,
                    rms, eq10, count[0], fit.ei, profile, float(d0) * 1e-3, float(se[1]) * 1e-3,
-                   float(d1) * 1e-3, float(se[2]) * 1e-3, tuple(warnings), corr, curves)
+                   float(d1) * 1e-3, float(se[2]) * 1e-3, depth_identified, bound,
+                   tuple(warnings), tuple(notes), corr, curves)
 
 
 def extent_identifiability(start_se_m, end_se_m, sensor_x_m, *, limit_m=EXTENT_SE_LIMIT_M):
@@ -309,10 +350,11 @@ def extent_identifiability(start_se_m, end_se_m, sensor_x_m, *, limit_m=EXTENT_S
     n = len(sensor_x_m)
     worst = max(start_se_m, end_se_m)
     if n < 2:
-        return False, ("one sensor over the void: it measures the depth, but where the void starts and "
-                       "ends trades against the depth and the stiffness (a void reaching further ahead "
-                       "or behind the sensor gives nearly the same basin); place three or more sensors "
-                       "along the void, about 1 m apart, to bound it")
+        return False, ("one sensor over the void: where the void starts and ends would rest only on the "
+                       "shape the model assumes (constant depth, uniform foundation, Table 1 mass and "
+                       "damping), with no second measurement to confirm it (on hanging-sleeper records "
+                       "the single sensor's ends were 0.17 m off while their standard errors said "
+                       "0.03 m); place three or more sensors along the void, about 1 m apart, to bound it")
     if not worst <= limit_m:
         return False, (f"the {n} sensors over the void leave its ends uncertain (standard error "
                        f"{worst:.2f} m > {limit_m:g} m); add sensors towards the ends")
@@ -369,11 +411,14 @@ def format_void(v):
              f"model    one-beam forward model, Eq. (1)-(6), void of constant depth; wheel loads "
              f"and passage from {', '.join(v.reference) or 'the voided channels (no reference)'}",
              f"sensors  {', '.join(f'{c} at {x:+.2f} m' for c, x in zip(v.channels, v.sensor_x_m))}",
-             f"z_void   {v.depth_m * 1e3:.3f} +- {v.depth_se_m * 1e3:.3f} mm"
-             + (f" (mean; {v.depth_start_m * 1e3:.2f} +- {v.depth_start_se_m * 1e3:.2f} mm at the "
-                f"start, {v.depth_end_m * 1e3:.2f} +- {v.depth_end_se_m * 1e3:.2f} mm at the end)"
-                if v.profile == "linear" else
-                f" (one depth: a profile needs {MIN_SENSORS_FOR_PROFILE} or more sensors along the void)"),
+             (f"z_void   {v.depth_m * 1e3:.3f} +- {v.depth_se_m * 1e3:.3f} mm"
+              + (f" (mean; {v.depth_start_m * 1e3:.2f} +- {v.depth_start_se_m * 1e3:.2f} mm at the "
+                 f"start, {v.depth_end_m * 1e3:.2f} +- {v.depth_end_se_m * 1e3:.2f} mm at the end)"
+                 if v.profile == "linear" else
+                 f" (one depth: a profile needs {MIN_SENSORS_FOR_PROFILE} or more sensors along "
+                 "the void)") if v.depth_identified else
+              "z_void   not identified" + (f": at least {v.depth_lower_bound_m * 1e3:.2f} mm"
+                                           if np.isfinite(v.depth_lower_bound_m) else "")),
              f"L        {v.L_m:.3f} +- {v.L_se_m:.3f} m  (voided zone: "
              f"{v.stiffness_N_per_m * 1e-6:.1f} kN/mm)"]
     if v.extent_identified:
@@ -384,7 +429,7 @@ def format_void(v):
     lines.append("residual " + ", ".join(
         f"{c} {v.rms_residual_m[c] * 1e3:.4f} mm (Eq. 10: {v.eq10_rms_residual_m[c] * 1e3:.4f} mm)"
         for c in v.channels) + f"  [{v.n_simulations} simulations]")
-    lines += [f"warning  {w}" for w in v.warnings]
+    lines += [f"note     {n}" for n in v.notes] + [f"warning  {w}" for w in v.warnings]
     return "\n".join(lines)
 
 
