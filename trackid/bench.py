@@ -1,4 +1,4 @@
-"""Benchmarks: ``python -m trackid.bench fit|simulate|survey``.
+"""Benchmarks: ``python -m trackid.bench fit|simulate|survey|void``.
 
 Figures are wall times on this machine, and ratios against a baseline run in the
 same process, because shared machines are noisy. Nothing here is a test.
@@ -138,7 +138,43 @@ def bench_survey(repeat=1):
     survey_bench.run(repeat)
 
 
-STAGES = {"fit": bench_fit, "simulate": bench_simulate, "survey": bench_survey}
+def bench_void(repeat=1):
+    """The void fit on the example pair (paper's case 2): its wall time against one
+    forward simulation at the fit's mesh and step in the same process, and that
+    simulation against one at the generator's finer mesh."""
+    from .identify import fit_record
+    from .io import read_record
+    from .trains import load_train
+    from .verify import one_beam_track, simulate_at_sensors
+    from .voids import FIT_DT_S, FIT_DX_M, WINDOW_MARGIN_M, fit_void
+
+    path = Path(__file__).resolve().parents[1] / "data" / "examples" / "domino_two_sensors.csv"
+    record, train = read_record(path), load_train("RBDe560")
+    fit = fit_record(record, train)
+    t_fit, v = best_of(lambda: fit_void(fit, record, train), repeat)
+    track = one_beam_track(v.L_m, ei=fit.ei, void=(v.depth_m, v.start_m, v.end_m))[0]
+    loads = [a.wheel_load_N for a in fit.axles]
+    window = (-WINDOW_MARGIN_M, WINDOW_MARGIN_M)
+
+    def one(dt, dx):
+        return simulate_at_sensors(track, train, fit.passage, loads, (0.0,), record.time,
+                                   dt=dt, dx=dx, window_m=window, margin_m=WINDOW_MARGIN_M)
+
+    t_sim, _ = best_of(lambda: one(FIT_DT_S, FIT_DX_M), max(repeat, 3))
+    t_fine, _ = best_of(lambda: one(1e-4, 0.05), max(repeat, 3))
+    rows = [("record", f"{path.name}: {train.n_axles} axles, {record.time.size} samples"),
+            ("fit_void", f"{t_fit:.1f} s, {v.n_simulations} simulations"),
+            ("one simulation, fit mesh", f"{t_sim * 1e3:.0f} ms (dx {FIT_DX_M} m, dt {FIT_DT_S * 1e3:g} ms)"),
+            ("one simulation, generator mesh", f"{t_fine * 1e3:.0f} ms (dx 0.05 m, dt 0.1 ms)"),
+            ("ratio fit / one simulation", f"{t_fit / t_sim:.1f}"),
+            ("ratio generator / fit mesh", f"{t_fine / t_sim:.1f}")]
+    width = max(len(r[0]) for r in rows)
+    for k, val in rows:
+        print(f"{k:<{width}}  {val}")
+
+
+STAGES = {"fit": bench_fit, "simulate": bench_simulate, "survey": bench_survey,
+          "void": bench_void}
 
 
 def main(argv=None):
