@@ -847,11 +847,13 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
     if len(names) > 1:
         _agree_on_direction(passages, data, t, train, span, speed_m_s, record.source, notes)
         x = {c: float(record.sensor_x_m.get(c, np.nan)) for c in names}
+        depth = {c: basin_depth(*data[c]) for c in names}
         passage, consistency, untimed = combine_passages(passages, record.sensor_x_m,
-                                                         source=record.source)
-        notes += [f"{c}: its peaks do not time the axles (pattern timing "
-                  f"{passages[c].timing_rms_m:.2f} m RMS, {passages[c].speed_m_s:.1f} m/s): left "
-                  "out of the joint passage, its position taken as given" for c in untimed]
+                                                         source=record.source, basin_depth_m=depth)
+        notes += [f"{c}: its peaks may not time the axles (pattern timing "
+                  f"{passages[c].timing_rms_m:.2f} m RMS at {passages[c].speed_m_s:.1f} m/s, basins "
+                  f"{depth[c] * 1e3:.2f} mm deep): left out of the joint passage, its position "
+                  "taken as given" for c in untimed]
     else:
         x, passage, consistency = {names[0]: 0.0}, passages[names[0]], {names[0]: 0.0}
     channels, zeros = [], {}
@@ -923,6 +925,11 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
                    channels=channels, loads_from=loads_from)
 
 
+def basin_depth(z, usable):
+    """Depth of a channel's basins: the 99.5th percentile of its deflection [m]."""
+    return float(np.percentile(z[usable], 99.5))
+
+
 #: Channels whose loads fitted alone differ by more than this ratio disagree.
 LOAD_AGREEMENT = 1.15
 
@@ -958,7 +965,7 @@ def _agree_on_direction(passages, data, t, train, span, speed_m_s, source, notes
     if len(set(ways.values())) < 2:
         return
     votes = {w: sum(v == w for v in ways.values()) for w in set(ways.values())}
-    depth = {c: np.percentile(data[c][0][data[c][1]], 99.5) for c in ways}
+    depth = {c: basin_depth(*data[c]) for c in ways}
     best = min(ways, key=lambda c: (-votes[ways[c]], depth[c]))
     way = ways[best]
     for c in [c for c, w in ways.items() if w != way]:

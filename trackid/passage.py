@@ -622,9 +622,15 @@ def window_assignment(rel, L_per_axle, multiple=WINDOW_DEFAULT):
 CHANNEL_CONSISTENCY_M = 0.5
 #: A channel whose own pattern match is worse than this does not time the axles [m].
 TIMED_RMS_M = 0.1
+#: A channel whose basins are this many times deeper than the shallowest channel's
+#: may be over a void, where the peaks do not time the axles.
+DEEP_BASIN_RATIO = 1.5
+#: Agreement expected of such a channel's position [m]: its peaks come when the
+#: wheel closes the void, up to about a void's length (6 sleepers) from the sensor.
+DEEP_CHANNEL_CONSISTENCY_M = 3.0
 
 
-def combine_passages(passages, sensor_x_m, *, source="<record>"):
+def combine_passages(passages, sensor_x_m, *, source="<record>", basin_depth_m=None):
     """One passage for several synchronous sensors.
 
     Each channel's matched peaks give the time the axles pass its sensor; with
@@ -640,6 +646,13 @@ def combine_passages(passages, sensor_x_m, *, source="<record>"):
         Sensor positions [m], positive in the direction of travel.
     source : str
         For messages.
+    basin_depth_m : dict of str to float, optional
+        Per channel, the depth of its basins (e.g. a high percentile of the
+        deflection) [m]. The shallowest channel then anchors the lags, and a
+        channel whose basins are more than :data:`DEEP_BASIN_RATIO` times
+        deeper does not time the axles (over a void the basins peak when the
+        wheel closes the gap, not under it): it is left out of the kinematics
+        and its position checked only to :data:`DEEP_CHANNEL_CONSISTENCY_M`.
 
     Returns
     -------
@@ -670,22 +683,27 @@ def combine_passages(passages, sensor_x_m, *, source="<record>"):
         said = ", ".join(f"{c}: {passages[c].direction}" for c in names)
         raise RecordError(f"{source}: the channels disagree on the direction of travel ({said}); "
                           "expected one train passing all sensors")
-    # the best-timed channel anchors the lags; a channel whose own match is
-    # poor (over a void the basins peak when the wheel closes the gap, not
-    # under it) does not time the axles: its position is taken as given
-    anchor = min(names, key=lambda c: passages[c].timing_rms_m)
+    # the shallowest (else best-timed) channel anchors the lags; a channel
+    # whose own match is poor or whose basins are much deeper (over a void
+    # they peak when the wheel closes the gap, not under it) does not time
+    # the axles: its position is taken as given
+    depth = basin_depth_m or {c: 0.0 for c in names}
+    anchor = min(names, key=lambda c: (depth[c], passages[c].timing_rms_m))
     first = passages[anchor]
-    timed = [c for c in names if _times_axles(passages[c], first)]
-    for c in timed:
+    matched = [c for c in names if _times_axles(passages[c], first)]
+    timed = [c for c in matched if depth[c] <= DEEP_BASIN_RATIO * depth[anchor]]
+    for c in matched:
         p = passages[c]
         v = 0.5 * (p.speed_m_s + first.speed_m_s)
         implied = sensor_x_m[anchor] + (p.t_ref_s - first.t_ref_s) * v
-        if abs(implied - sensor_x_m[c]) > CHANNEL_CONSISTENCY_M:
+        # a deep channel's peaks may be shifted by up to about the void's length
+        limit = CHANNEL_CONSISTENCY_M if c in timed else DEEP_CHANNEL_CONSISTENCY_M
+        if abs(implied - sensor_x_m[c]) > limit:
             raise RecordError(
                 f"{source}: channel '{c}': its axle times put the sensor at {implied:.2f} m "
                 f"(from the lag behind channel '{anchor}' at {sensor_x_m[anchor]:.2f} m), "
                 f"but sensor_x_m says {sensor_x_m[c]:.2f} m; expected agreement within "
-                f"{CHANNEL_CONSISTENCY_M} m")
+                f"{limit} m")
     t_all, d_all = [], []
     for c in timed:
         p = passages[c]
