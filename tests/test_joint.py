@@ -115,3 +115,20 @@ def test_loads_come_from_the_channel_whose_loads_are_plausible():
     assert joint.loads_from == ("ref",)
     loads = np.array([a.wheel_load_N for a in joint.axles])
     assert np.sqrt(np.mean((loads / F - 1) ** 2)) < 0.02
+
+
+def test_a_single_channel_over_hanging_sleepers_warns_that_its_loads_are_not_loads():
+    """Eq. (10) fits one sensor over two hanging sleepers with loads about 2.5 times
+    too large and a residual only a few times the noise: the fit must not return
+    that silently."""
+    from trackid.trains import Train, load_train
+
+    full = load_train("RBDe560")
+    train = Train("RBDe560-1", "first vehicle", full.source, full.vehicles[:1])
+    rec, _ = synth.voided_zone_record(
+        train, speed_m_s=33.0, support="sleepers", seed=2, sensors=[-0.3],
+        void={"start_m": -0.9, "end_m": 0.3, "depth_m": 2.4e-3})
+    alone = fit_record(rec, train, channel="v0")
+    assert any("times the catalogue's nominal loads" in w and "reference-zone channel" in w
+               for w in alone.warnings), alone.warnings
+    assert not any("nominal loads" in w for w in fit_record(rec, train, channel="ref").warnings)

@@ -1062,6 +1062,7 @@ def _result(record, names, x, train, passage, groups, n_g, grouping, sol, whole,
         prefix = "" if len(names) == 1 else f"channel {name}: "
         warnings += [prefix + w for w in model_adequacy_warnings(summary, noise[name])]
     warnings += identifiability_warnings(per_channel, axles, corr, sol)
+    warnings += load_plausibility_warnings(axles, train, len(names))
     head = per_channel[0]
     return FitResult(record.source, names[0], train.id, passage, tuple(axles), head.groups,
                      head.summary, grouping, window, ei, sleeper_spacing_m, head.zero_offset_m,
@@ -1072,6 +1073,33 @@ def _result(record, names, x, train, passage, groups, n_g, grouping, sol, whole,
 
 #: A fit whose residual RMS exceeds this many noise levels does not describe the record.
 MAX_RESIDUAL_TO_NOISE = 4.0
+
+
+#: Fitted loads above this multiple of the catalogue's nominal ones are not a train's.
+MAX_LOAD_TO_NOMINAL = 1.5
+
+
+def load_plausibility_warnings(axles, train, n_channels):
+    """Say when the fitted wheel loads are far above the catalogue's nominal loads.
+
+    A loaded vehicle is at most its nominal (design) load plus a margin, so a
+    median ratio above :data:`MAX_LOAD_TO_NOMINAL` is not a load but the
+    static line's trade of loads against a void: over one or two hanging
+    sleepers Eq. (10) fits the deeper basin with a normal L and loads two or
+    three times too large. Light loads (empty wagons) are not flagged.
+    """
+    nominal = train.nominal_wheel_loads_N[[a.index for a in axles]]
+    ok = np.isfinite(nominal) & (nominal > 0)
+    if not ok.any():
+        return []
+    ratio = float(np.median(np.array([a.wheel_load_N for a in axles])[ok] / nominal[ok]))
+    if ratio <= MAX_LOAD_TO_NOMINAL:
+        return []
+    remedy = ("fit it with a reference-zone channel in the same record, or with --prior-load-sd, "
+              "and see trackid void" if n_channels == 1 else
+              "every channel may be over the void: add a reference-zone channel")
+    return [f"wheel loads {ratio:.1f} times the catalogue's nominal loads (median): not a train's "
+            f"loads but the static line trading loads against a void or soft zone; {remedy}"]
 
 
 def model_adequacy_warnings(summary, noise_m):
