@@ -827,7 +827,7 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
     FitResult
     """
     from .io import check_coverage
-    from .passage import combine_passages
+    from .passage import DEEP_CHANNEL_CONSISTENCY_M, combine_passages
 
     names = ([record.channel_name(channel)] if channel is not None or len(record.channels) == 1
              else list(record.channels))
@@ -853,7 +853,8 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
         notes += [f"{c}: its peaks may not time the axles (pattern timing "
                   f"{passages[c].timing_rms_m:.2f} m RMS at {passages[c].speed_m_s:.1f} m/s, basins "
                   f"{depth[c] * 1e3:.2f} mm deep): left out of the joint passage, its position "
-                  "taken as given" for c in untimed]
+                  f"checked only to {DEEP_CHANNEL_CONSISTENCY_M:g} m (not at all when its peaks do "
+                  "not form the train's pattern)" for c in untimed]
     else:
         x, passage, consistency = {names[0]: 0.0}, passages[names[0]], {names[0]: 0.0}
     channels, zeros = [], {}
