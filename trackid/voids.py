@@ -45,6 +45,9 @@ WINDOW_MARGIN_M = 3.5
 SAMPLE_MARGIN_M = 3.0
 #: Every k-th sample enters, k the smallest step of at least this much train travel [m].
 SAMPLE_SPACING_M = 0.03
+#: A standard error below this means the record does not depend on the depth at
+#: all (a zero Jacobian column, the rail never reaching the gap) [mm].
+SE_FLOOR_MM = 1e-6
 #: z_void is reported as identified when its standard error is below this [mm].
 DEPTH_SE_LIMIT_MM = 0.1
 #: Voided sensors from which a depth profile (linear along the void) is fitted.
@@ -281,7 +284,7 @@ def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-t
     sol, lower, upper, est, cov = solve(_starts(fit, names, measured, xs))
     notes = []
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    if linear and not all(0 < e <= PROFILE_SE_LIMIT_MM for e in se[1:3]):
+    if linear and not all(SE_FLOOR_MM < e <= PROFILE_SE_LIMIT_MM for e in se[1:3]):
         notes.append(f"depth profile not identified (standard errors {se[1]:.2g} and {se[2]:.2g} mm "
                      "at the ends): one depth fitted")
         linear, profile = False, "constant"
@@ -298,7 +301,7 @@ def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-t
     eq10 = {c: by_name[c].summary.rms_residual_m for c in names}
     identified, reason = extent_identifiability(se[4], se[5], xs)
     warnings = []
-    depth_identified = bool(0 < se[3] <= DEPTH_SE_LIMIT_MM)
+    depth_identified = bool(SE_FLOOR_MM < se[3] <= DEPTH_SE_LIMIT_MM)
     bound = float("nan")
     if not depth_identified:
         # closing by less than the depth's tolerance is the same record as not closing
