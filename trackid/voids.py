@@ -301,22 +301,22 @@ def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-t
     eq10 = {c: by_name[c].summary.rms_residual_m for c in names}
     identified, reason = extent_identifiability(se[4], se[5], xs)
     warnings = []
-    depth_identified = bool(SE_FLOOR_MM < se[3] <= DEPTH_SE_LIMIT_MM)
+    # the simulated rail must close the fitted gap by more than the depth's tolerance
+    # somewhere at the sensors: a rail that only touches it leaves the same record as
+    # one that never reaches it, and then any deeper gap fits as well
+    closes = any(np.any(sim > (d0 + (d1 - d0) * (x - start) / max(end - start, 1e-9)
+                               + DEPTH_SE_LIMIT_MM) * 1e-3)
+                 for (_, _, sim), x in zip(curves.values(), xs))
+    depth_identified = bool(closes and SE_FLOOR_MM < se[3] <= DEPTH_SE_LIMIT_MM)
     bound = float("nan")
-    if not depth_identified:
-        # closing by less than the depth's tolerance is the same record as not closing
-        closes = any(np.any(sim > (d0 + (d1 - d0) * (x - start) / max(end - start, 1e-9)
-                                   + DEPTH_SE_LIMIT_MM) * 1e-3)
-                     for (_, _, sim), x in zip(curves.values(), xs))
-        if closes:
-            warnings.append(f"z_void is not identified (standard error {se[3]:.2g} mm): the depth "
-                            "trades against the extent; more sensors along the void would separate them")
-        else:
-            # the rail never reached the gap: any depth beyond its deepest deflection fits
-            bound = max(float(np.max(m)) for m in measured)
-            warnings.append(f"z_void is not identified: the rail does not close the gap at the sensors "
-                            f"under these loads, so any depth of at least {bound * 1e3:.2f} mm (the "
-                            "deepest deflection measured over the void) fits")
+    if not closes:
+        bound = max(float(np.max(m)) for m in measured)
+        warnings.append(f"z_void is not identified: the rail does not close the gap at the sensors "
+                        f"under these loads, so any depth of at least {bound * 1e3:.2f} mm (the "
+                        "deepest deflection measured over the void) fits")
+    elif not depth_identified:
+        warnings.append(f"z_void is not identified (standard error {se[3]:.2g} mm): the depth "
+                        "trades against the extent; more sensors along the void would separate them")
     if not reference:
         warnings.append("no channel outside the void: the loads come from the voided channel(s) "
                         "themselves, where loads, L and z_void trade off; add a sensor in sound track "
