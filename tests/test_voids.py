@@ -134,12 +134,17 @@ def test_three_sensors_give_the_depth_profile_of_a_tapered_void():
     assert v.to_dict()["depth_profile"]["depth_end_mm"] == pytest.approx(v.depth_end_m * 1e3)
 
 
-def test_a_gap_the_rail_never_closes_gives_a_lower_bound_not_a_depth():
-    """Two hanging sleepers 8 mm above the ballast: the rail deflects about 2 mm and
-    never reaches them, so any gap beyond that fits the record. The fit must say
-    so and bound the depth from below instead of returning a number."""
-    void = {"start_m": -0.9, "end_m": 0.3, "depth_m": 8e-3}
-    rec, train, truth = _case("RBDe560", support="sleepers", void=void, sensors=[-0.3],
+@pytest.mark.parametrize("support, void, sensor", [
+    ("sleepers", {"start_m": -0.9, "end_m": 0.3, "depth_m": 8e-3}, -0.3),
+    ("one-beam", {"start_m": -0.3, "end_m": 0.3, "depth_m": 2.4e-3}, 0.0),
+])
+def test_a_gap_the_rail_never_closes_gives_a_lower_bound_not_a_depth(support, void, sensor):
+    """Two hanging sleepers 8 mm above the ballast, or a 2.4 mm gap under one
+    sleeper bay: the rail deflects 1-2 mm and never reaches the ballast, so any
+    deeper gap fits the record. The fit must say so and bound the depth from
+    below instead of returning a number (for the short void it once returned a
+    confident 1.2 mm: the depth at which the rail just touches)."""
+    rec, train, truth = _case("RBDe560", support=support, void=void, sensors=[sensor],
                               speed=33.0, seed=5)
     v = fit_void(fit_record(rec, train), rec, train)
     assert not v.depth_identified
