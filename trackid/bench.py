@@ -139,9 +139,9 @@ def bench_survey(repeat=1):
 
 
 def bench_void(repeat=1):
-    """The void fit on the example pair (paper's case 2): its wall time against one
-    forward simulation at the fit's mesh and step in the same process, and that
-    simulation against one at the generator's finer mesh."""
+    """The void fit on the example pair (paper's case 2): its wall time with the
+    Jacobian's simulations side by side and in one process, against one forward
+    simulation at the fit's mesh and step, and that against the generator's mesh."""
     from .identify import fit_record
     from .io import read_record
     from .trains import load_train
@@ -152,6 +152,7 @@ def bench_void(repeat=1):
     record, train = read_record(path), load_train("RBDe560")
     fit = fit_record(record, train)
     t_fit, v = best_of(lambda: fit_void(fit, record, train), repeat)
+    t_serial, _ = best_of(lambda: fit_void(fit, record, train, workers=1), repeat)
     track = one_beam_track(v.L_m, ei=fit.ei, void=(v.depth_m, v.start_m, v.end_m))[0]
     loads = [a.wheel_load_N for a in fit.axles]
     window = (-WINDOW_MARGIN_M, WINDOW_MARGIN_M)
@@ -163,7 +164,8 @@ def bench_void(repeat=1):
     t_sim, _ = best_of(lambda: one(FIT_DT_S, FIT_DX_M), max(repeat, 3))
     t_fine, _ = best_of(lambda: one(1e-4, 0.05), max(repeat, 3))
     rows = [("record", f"{path.name}: {train.n_axles} axles, {record.time.size} samples"),
-            ("fit_void", f"{t_fit:.1f} s, {v.n_simulations} simulations"),
+            ("fit_void, one process per core", f"{t_fit:.1f} s, {v.n_simulations} simulations"),
+            ("fit_void, one process", f"{t_serial:.1f} s (ratio {t_serial / t_fit:.2f})"),
             ("one simulation, fit mesh", f"{t_sim * 1e3:.0f} ms (dx {FIT_DX_M} m, dt {FIT_DT_S * 1e3:g} ms)"),
             ("one simulation, generator mesh", f"{t_fine * 1e3:.0f} ms (dx 0.05 m, dt 0.1 ms)"),
             ("ratio fit / one simulation", f"{t_fit / t_sim:.1f}"),

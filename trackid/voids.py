@@ -26,7 +26,10 @@ References
    length estimated at 2.5-3.0 m from the wavelength of the basin) and
    conclusion 5 (multi-point measurement for void diagnostics).
 """
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from scipy import optimize
@@ -41,6 +44,8 @@ FIT_DT_S = 4e-4
 #: Track modelled beyond the outermost voided sensors, on each side [m]; the
 #: void must lie inside.
 WINDOW_MARGIN_M = 3.5
+#: Relative step of the forward differences (of max(1, |x|) in the parameters' units).
+DIFF_STEP = 1e-2
 #: Samples within this distance of an axle enter the fit [m].
 SAMPLE_MARGIN_M = 3.0
 #: Every k-th sample enters, k the smallest step of at least this much train travel [m].
@@ -193,7 +198,7 @@ def voided_channels(fit):
 
 
 def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-table1",
-             dt=FIT_DT_S, dx=FIT_DX_M, progress=None):
+             dt=FIT_DT_S, dx=FIT_DX_M, workers=None, progress=None):
     """Identify the void zone under ``channels`` with the forward model, loads held.
 
     Parameters
@@ -212,6 +217,9 @@ def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-t
         Track mass and damping of the forward model.
     dt, dx : float
         Time step [s] and mesh size [m] of the forward model.
+    workers : int, optional
+        Processes running the simulations of a finite-difference Jacobian side
+        by side; default one per core, 1 to run them in this process.
     progress : callable, optional
         Called with a short line after each simulation.
 
@@ -237,28 +245,44 @@ def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-t
     profile = profile or ("linear" if len(names) >= MIN_SENSORS_FOR_PROFILE else "constant")
     linear = profile == "linear"
     count = [0]
+    run = partial(_simulate_void, ei=fit.ei, params=params, train=train, passage=fit.passage,
+                  loads=loads, sensor_x_m=xs, times=[record.time[i] for i in samples],
+                  dt=dt, dx=dx, window_m=window)
 
     def void_of(theta):
-        """(depth at start [m], depth at end [m], start [m], end [m]) of a parameter vector."""
+        """(depth at start [m], start [m], end [m], depth at end [m]) of a parameter vector,
+        as :func:`trackid.verify.one_beam_track` takes a void."""
         d0, d1 = (theta[1], theta[2]) if linear else (theta[1], theta[1])
         centre, length = theta[-2:]
         start, end = np.clip([centre - length / 2, centre + length / 2], *window)
-        return d0 * 1e-3, d1 * 1e-3, start, end
+        return d0 * 1e-3, start, end, d1 * 1e-3
 
-    def simulated(theta):
-        d0, d1, start, end = void_of(theta)
-        track = one_beam_track(theta[0], ei=fit.ei, params=params, void=(d0, start, end, d1))[0]
-        out = simulate_at_sensors(track, train, fit.passage, loads, xs,
-                                  [record.time[i] for i in samples], dt=dt, dx=dx,
-                                  window_m=window, margin_m=WINDOW_MARGIN_M)
-        count[0] += 1
-        if progress:
-            progress(f"simulation {count[0]}: L {theta[0]:.3f} m, z_void {d0 * 1e3:.2f}"
-                     + (f"..{d1 * 1e3:.2f}" if linear else "") + f" mm, void {start:+.2f}..{end:+.2f} m")
-        return out
+    def residuals_mm(thetas):
+        """Measured minus simulated [mm], one simulation per parameter vector (in parallel)."""
+        voids = [void_of(th) for th in thetas]
+        args = ([th[0] for th in thetas], voids)
+        outs = list(pool.map(run, *args)) if pool else list(map(run, *args))
+        for th, (d0, a, b, d1) in zip(thetas, voids):
+            count[0] += 1
+            if progress:
+                progress(f"simulation {count[0]}: L {th[0]:.3f} m, z_void {d0 * 1e3:.2f}"
+                         + (f"..{d1 * 1e3:.2f}" if linear else "") + f" mm, void {a:+.2f}..{b:+.2f} m")
+        return [np.concatenate([(z - m) * 1e3 for z, m in zip(measured, out)]) for out in outs]
+
+    last = {}
 
     def residual_mm(theta):
-        return np.concatenate([(z - s) * 1e3 for z, s in zip(measured, simulated(theta))])
+        last["x"], last["r"] = np.array(theta), residuals_mm([theta])[0]
+        return last["r"]
+
+    def jacobian(theta, lower, upper):
+        """Forward differences, the perturbed simulations run side by side (steps as
+        scipy's 2-point scheme: 1 % of max(1, |x|), turned back inside the bounds)."""
+        f0 = last["r"] if np.array_equal(last.get("x"), theta) else residual_mm(theta)
+        h = DIFF_STEP * np.maximum(1.0, np.abs(theta))
+        h = np.where(theta + h > upper, -h, h)
+        shifted = [theta + np.eye(theta.size)[k] * h[k] for k in range(theta.size)]
+        return np.column_stack([(f - f0) / hk for f, hk in zip(residuals_mm(shifted), h)])
 
     def solve(starts):
         """Least squares from the best of ``starts`` (L, depth, centre, length); the
@@ -267,10 +291,12 @@ def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-t
         lower, upper = np.array(LOWER, float)[pick], np.array(UPPER, float)[pick]
         lower[-2], upper[-2] = window[0] + 0.15, window[1] - 0.15
         starts = [np.clip(np.asarray(t)[pick], lower + 1e-9, upper - 1e-9) for t in starts]
-        theta0 = min(starts, key=lambda t: float(np.sum(residual_mm(t) ** 2)))
+        costs = [float(r @ r) for r in residuals_mm(starts)]
+        theta0 = starts[int(np.argmin(costs))]
         sol = optimize.least_squares(residual_mm, theta0, bounds=(lower, upper),
+                                     jac=lambda t: jacobian(t, lower, upper),
                                      x_scale=np.array([0.05, 0.3, 0.2, 0.2])[pick],
-                                     diff_step=1e-2, xtol=1e-3, ftol=1e-4, max_nfev=40)
+                                     xtol=1e-3, ftol=1e-4, max_nfev=40)
         T = np.zeros((6, sol.x.size))
         T[0, 0] = 1
         T[1, 1], T[2, 2 if linear else 1] = 1, 1
@@ -279,22 +305,28 @@ def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-t
         cov = T @ _covariance(sol.jac, sol.fun) @ T.T
         return sol, lower, upper, T @ sol.x, cov
 
-    # a few void lengths, one simulation each: from too short a void the rail
-    # never closes the gap and the depth has no gradient to follow
-    sol, lower, upper, est, cov = solve(_starts(fit, names, measured, xs))
-    notes = []
-    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    if linear and not all(SE_FLOOR_MM < e <= PROFILE_SE_LIMIT_MM for e in se[1:3]):
-        notes.append(f"depth profile not identified (standard errors {se[1]:.2g} and {se[2]:.2g} mm "
-                     "at the ends): one depth fitted")
-        linear, profile = False, "constant"
-        sol, lower, upper, est, cov = solve([[est[0], est[3], 0.5 * (est[4] + est[5]),
-                                              est[5] - est[4]]])
+    pool = _pool(workers)
+    try:
+        # a few void lengths, one simulation each: from too short a void the rail
+        # never closes the gap and the depth has no gradient to follow
+        sol, lower, upper, est, cov = solve(_starts(fit, names, measured, xs))
+        notes = []
         se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        if linear and not all(SE_FLOOR_MM < e <= PROFILE_SE_LIMIT_MM for e in se[1:3]):
+            notes.append(f"depth profile not identified (standard errors {se[1]:.2g} and {se[2]:.2g} mm "
+                         "at the ends): one depth fitted")
+            linear, profile = False, "constant"
+            sol, lower, upper, est, cov = solve([[est[0], est[3], 0.5 * (est[4] + est[5]),
+                                                  est[5] - est[4]]])
+            se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        best = run(est[0], void_of(sol.x))
+    finally:
+        if pool:
+            pool.shutdown()
     L, d0, d1, depth_mm, start, end = est
     with np.errstate(divide="ignore", invalid="ignore"):
         corr = cov / np.outer(se, se)
-    curves = dict(zip(names, zip(samples, measured, simulated(sol.x))))
+    curves = dict(zip(names, zip(samples, measured, best)))
     per = np.cumsum([0] + [len(m) for m in measured])
     rms = {c: float(np.sqrt(np.mean(sol.fun[per[k]:per[k + 1]] ** 2))) * 1e-3
            for k, c in enumerate(names)}
@@ -333,6 +365,26 @@ def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-t
                    rms, eq10, count[0], fit.ei, profile, float(d0) * 1e-3, float(se[1]) * 1e-3,
                    float(d1) * 1e-3, float(se[2]) * 1e-3, depth_identified, bound,
                    tuple(warnings), tuple(notes), corr, curves)
+
+
+def _simulate_void(L_m, void, *, ei, params, train, passage, loads, sensor_x_m, times, dt, dx,
+                   window_m):
+    """The voided track's deflection at the sensors (module level: worker processes run it)."""
+    track = one_beam_track(L_m, ei=ei, params=params, void=void)[0]
+    return simulate_at_sensors(track, train, passage, loads, sensor_x_m, times, dt=dt, dx=dx,
+                               window_m=window_m, margin_m=WINDOW_MARGIN_M)
+
+
+def _pool(workers):
+    """A process pool of ``workers`` (default: the cores), or None to run in this process
+    (also where processes cannot be started, e.g. inside a daemonic worker)."""
+    n = (os.cpu_count() or 1) if workers is None else int(workers)
+    if n <= 1:
+        return None
+    try:
+        return ProcessPoolExecutor(max_workers=n)
+    except (OSError, ValueError):
+        return None
 
 
 def extent_identifiability(start_se_m, end_se_m, sensor_x_m, *, limit_m=EXTENT_SE_LIMIT_M):
