@@ -14,6 +14,16 @@ from .survey_cli import add_fit_options
 from .trains import TrainFileError, load_train
 
 
+def _record_and_train(args):
+    """The record named on the command line (its channel flipped with ``--invert``) and its train."""
+    from .io import read_record
+
+    record = read_record(args.record)
+    if args.invert:
+        record = record.inverted(args.channel)
+    return record, _train_for(record, args)
+
+
 def _train_for(record, args):
     if args.train_file:
         return load_train(args.train_file)
@@ -86,12 +96,8 @@ def _json_default(o):
 
 def cmd_fit(args):
     from .identify import fit_record
-    from .io import read_record
 
-    record = read_record(args.record)
-    if args.invert:
-        record = record.inverted(args.channel)
-    train = _train_for(record, args)
+    record, train = _record_and_train(args)
     result = fit_record(record, train, channel=args.channel,
                         ei=EI_UIC60 if args.ei is None else args.ei * 1e6,
                         grouping=args.groups, window=args.window,
@@ -206,13 +212,9 @@ def cmd_simulate(args):
 
 
 def cmd_verify(args):
-    from .io import read_record
     from .verify import plot_verify, verify_record
 
-    record = read_record(args.record)
-    if args.invert:
-        record = record.inverted(args.channel)
-    train = _train_for(record, args)
+    record, train = _record_and_train(args)
     print("fitting Eq. (10) and running the forward model ...", file=sys.stderr)
     res = verify_record(record, train, channel=args.channel, params=args.params,
                         void_length_m=args.void_length, speed_m_s=args.speed)
@@ -222,13 +224,9 @@ def cmd_verify(args):
 
 def cmd_void(args):
     from .identify import fit_record
-    from .io import read_record
     from .voids import fit_void, format_void, plot_void
 
-    record = read_record(args.record)
-    if args.invert:
-        record = record.inverted(args.channel)
-    train = _train_for(record, args)
+    record, train = _record_and_train(args)
     print("fitting Eq. (10) to every channel ...", file=sys.stderr)
     fit = fit_record(record, train, speed_m_s=args.speed)
     channels = args.channels.split(",") if args.channels else None
