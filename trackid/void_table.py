@@ -7,7 +7,7 @@ a train of one or two vehicles from the catalogue with loads scattered
 Eq. (1)-(6) and on discrete sleepers that hang from the rail over the void
 (:func:`trackid.synth.voided_zone_record`), with a reference sensor 9 m before
 the void and three sensors along it, 5 um of white noise plus hum and
-quantisation. Each record is fitted twice:
+quantisation (``--noise 15um``: 15 um, 5 um hum, 2 um steps). Each record is fitted twice:
 
 * **alone**, as a single LVDT would be: Eq. (10) on the centre sensor over the
   void (its loads, its z_void) and on the reference sensor (its stiffness);
@@ -54,13 +54,14 @@ def draw_case(seed):
                 L_void=float(rng.uniform(0.68, 0.8)))
 
 
-def run_case(seed):
+def run_case(seed, noise="5um"):
     """Fit one generated voided zone alone and jointly; a dict of errors."""
     c = draw_case(seed)
     t0 = time.perf_counter()
     rec, truth = voided_zone_record(c["train"], speed_m_s=c["speed"], void=c["void"],
                                     sensors=c["sensors"], wheel_loads_N=c["loads"],
-                                    support=c["support"], L_void_m=c["L_void"], seed=seed)
+                                    support=c["support"], L_void_m=c["L_void"], seed=seed,
+                                    noise=noise)
     F, k_ref, depth = truth["wheel_loads_N"], truth["stiffness_reference_N_per_m"], c["void"]["depth_m"]
 
     def load_error(fit):
@@ -142,11 +143,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=12)
     ap.add_argument("--first-seed", type=int, default=100)
+    ap.add_argument("--noise", default="5um", choices=("5um", "15um"),
+                    help="white / hum / ADC step: 5um = 5, 2, 1 um; 15um = 15, 5, 2 um")
     args = ap.parse_args(argv)
     print(HEADER, flush=True)
     rows = []
     for seed in range(args.first_seed, args.first_seed + args.cases):
-        rows.append(run_case(seed))
+        rows.append(run_case(seed, args.noise))
         print(row(rows[-1]), flush=True)
     print()
     print(summary(rows))
