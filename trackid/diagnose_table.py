@@ -3,10 +3,14 @@
 ``python -m trackid.diagnose_table --cases 50`` generates ``--cases`` records
 per hidden cause (and clean ones) at each noise level of
 :data:`trackid.hidden.NOISE_LEVELS` with :func:`trackid.hidden.hidden_cause_record`
-(seeds 0 .. cases-1), diagnoses each, and prints the table kept in the README:
-share of correct verdicts, and the median relative error of the cause's main
-parameter over the correctly diagnosed cases. For clean records the correct
-verdict is ``none``; the share of other verdicts is the false-discovery rate.
+(seeds ``--first-seed`` onward: the README's table starts at 100, the
+diagnosis was developed on seeds below 100), diagnoses each, and prints the
+table kept in the README: share of correct verdicts, the median relative
+error of the cause's main parameter over the correctly diagnosed cases, and
+how many records hide an effect too small for the verdict to name: the base
+fit's RMS exceeds the noise, in quadrature (sqrt(rms^2 - noise^2)), by less
+than ``MIN_EXPLAINED_TO_NOISE`` noise levels. For clean records the correct verdict is ``none``; the
+share of other verdicts is the false-discovery rate.
 Each case is also written as a JSON line to ``--log`` so that a partial run
 can be summarised with ``--summarise LOG``.
 """
@@ -18,7 +22,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from .diagnose import diagnose
+from .diagnose import MIN_EXPLAINED_TO_NOISE, diagnose
 from .hidden import HIDDEN, NOISE_LEVELS, hidden_cause_record
 from .identify import fit_record
 
@@ -26,11 +30,13 @@ from .identify import fit_record
 MAIN_PARAMETER = {
     "foundation_damping": ("damping_MN_s_per_m2", "damping_MN_s_per_m2", 1.0),
     "void_zone": ("z_void_mm", "z_void_mm", 1.0),
+    "nonlinear_foundation": ("stiffening_ratio", "stiffening_ratio", 1.0),
     "sensor_base_motion": ("ground_mm_per_100kN", "ground_mm_per_100kN", 1.0),
     "speed_change": ("acceleration_m_s2", "acceleration_m_s2", 1.0),
     # Legendre P1 on [-1, 1] over the passage: the drift across it is 2 P1
     "baseline_drift": ("drift_P1_mm", "drift_across_passage_mm", 2.0),
     "discrete_supports": ("spacing_m", "spacing_m", 1.0),
+    "track_grid_resonance": ("frequency_hz", "frequency_hz", 1.0),
 }
 
 
@@ -45,7 +51,7 @@ def run_case(cause, seed, noise):
     except Exception as e:          # a refused record is a wrong verdict, logged
         out.update(verdict="error", error=f"{type(e).__name__}: {e}")
         return out
-    out.update(verdict=d.verdict, diagnose_s=d.seconds,
+    out.update(verdict=d.verdict, diagnose_s=d.seconds, noise_mm=d.noise_mm, base_rms_mm=d.base.rms_mm,
                found=d.finding(cause).parameters if cause != "clean" else {})
     return out
 
@@ -60,10 +66,18 @@ def relative_error(case):
     return abs(scale * case["found"][name] - truth) / max(abs(truth), 1e-12)
 
 
+def below_noise(case):
+    """The record's effect, sqrt(base rms^2 - noise^2), is under ``MIN_EXPLAINED_TO_NOISE`` noise levels."""
+    if "base_rms_mm" not in case:
+        return False
+    effect = np.sqrt(max(case["base_rms_mm"] ** 2 - case["noise_mm"] ** 2, 0.0))
+    return effect < MIN_EXPLAINED_TO_NOISE * case["noise_mm"]
+
+
 def summarise(cases):
     """The README table (markdown) from logged cases."""
     rows = ["| hidden cause | noise | cases | correct verdict | median parameter error | "
-            "most frequent wrong verdict |", "|---|---|---|---|---|---|"]
+            "most frequent wrong verdict | effect below the threshold |", "|---|---|---|---|---|---|---|"]
     for noise in NOISE_LEVELS:
         for cause in HIDDEN:
             sel = [c for c in cases if c["cause"] == cause and c["noise"] == noise]
@@ -76,8 +90,9 @@ def summarise(cases):
             common = max(set(wrong), key=wrong.count) if wrong else "-"
             err = f"{100 * np.median(errs):.0f} %" if errs else "-"
             label = "clean (false discoveries)" if cause == "clean" else cause
+            hidden = "-" if cause == "clean" else str(sum(map(below_noise, sel)))
             rows.append(f"| {label} | {noise} | {len(sel)} | {ok}/{len(sel)} "
-                        f"({100 * ok / len(sel):.0f} %) | {err} | {common} |")
+                        f"({100 * ok / len(sel):.0f} %) | {err} | {common} | {hidden} |")
     cost = [c["diagnose_s"] for c in cases if "diagnose_s" in c]
     if cost:
         rows.append(f"\nDiagnosis cost per record: median {np.median(cost):.1f} s, "

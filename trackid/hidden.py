@@ -10,16 +10,61 @@ The train is the first two vehicles of a random catalogue entry, loads
 scattered +-10 % about the nominal ones, speed 15-45 m/s; the track is the
 one-beam model with a random stiffness (L 0.6-0.9 m) and the small foundation
 damping of a clean record (at most 0.01 MN s/m^2, below what 5 um of noise
-reveals) unless the hidden cause is ``foundation_damping``.
+reveals) unless the hidden cause is ``foundation_damping``. The causes:
+
+``foundation_damping``
+    0.1-0.6 MN s/m^2 at 25-45 m/s.
+``void_zone``
+    0.5-4 mm deep, 1.2-4 m long, centred within 0.5 m of the sensor.
+``nonlinear_foundation``
+    a heavy vehicle and a light one (0.25-0.7 of its loads: an empty and a
+    loaded wagon, a coach behind a locomotive) on a foundation that stiffens
+    by 0.5-2 times its modulus (ballast once seated) beyond 0.3-0.6 of the
+    heavy wheel's static deflection, over 12 m about the sensor.
+``discrete_supports``
+    the two-layer track at sleeper spacing 0.55-0.75 m, pads 60-300 MN/m.
+``track_grid_resonance``
+    the two-layer track whose sleepers carry the ballast that moves with
+    them (:func:`track_grid`), set ringing by the wheels rolling over a random
+    short-wave rail profile (US track level 5 or 6 of seeds/004, wavelengths
+    0.5-10 m) at 25-45 m/s. The truth is the frequency of the track grid
+    under a wheel (:func:`track_grid_frequency_hz`), 20-70 Hz over the drawn
+    range (seeds/000 measured about 28 Hz).
+``sensor_base_motion``
+    the reference beam's foot 1.2-3 m from the rail on ground of 60-250 MPa,
+    50-100 % of its motion reaching the sensor.
+``speed_change``
+    0.2-1 m/s^2 of acceleration or braking.
+``baseline_drift``
+    a sinusoid of 4-20 s period that changes the zero line by 10-60 um
+    across the passage.
+
+Not every draw is detectable: where the effect's RMS over the record,
+sqrt(rms_base^2 - noise^2) after the Eq. (10) fit, is a fraction of the
+noise (a stiffening that barely engages, or engages under light and heavy
+wheels alike; a stiff track with little damping; pads stiff enough to smear
+the sleepers out) the correct verdict of a cautious diagnosis is ``none``.
+Below 0.4 noise levels (the verdict's threshold) in the README's 50-case
+table (seeds 100-149): 29 of 50 stiffening, 10 of 50 discrete-support and 4
+of 50 damped records at 5 um; 40, 31 and 19 at 15 um. The ranges are kept
+as they are met on track rather than narrowed to the detectable part; the
+table counts these records as misses.
+
+The forward model is integrated by default at ``dt = 4e-4 s`` (over 30 steps
+a period of a 70 Hz track grid) on a 0.05 m rail grid: against dt = 2e-4 s a
+record changes by 0.05-1.3 um RMS (seed 1 of clean, void and stiffening
+records), against a 0.1 m rail grid by 8-64 um, so the grid stays fine.
 """
 from dataclasses import replace
 
 import numpy as np
+from scipy import linalg
 
 from . import elastic
 from .dynamics import OneBeamTrack, simulate_passage, void_zone
 from .dynamics.discrete import (DISCRETE_TRACK_PARAMETERS, DiscreteSupportTrack,
                                 StiffeningFoundationTrack)
+from .dynamics.irregularity import random_profile
 from .params import EI_UIC60, TRACK_PARAMETERS
 from .synth import with_lvdt_noise
 from .trains import Train, catalogue, load_train
@@ -29,11 +74,14 @@ NOISE_LEVELS = {"5um": {"white_m": 5e-6, "hum_m": 2e-6, "quantum_m": 1e-6},
                 "15um": {"white_m": 15e-6, "hum_m": 5e-6, "quantum_m": 2e-6}}
 #: Causes the generator can hide ("clean" hides none).
 HIDDEN = ("clean", "foundation_damping", "void_zone", "nonlinear_foundation",
-          "sensor_base_motion", "speed_change", "baseline_drift", "discrete_supports")
+          "sensor_base_motion", "speed_change", "baseline_drift", "discrete_supports",
+          "track_grid_resonance")
 SAMPLING_RATE_HZ = 2400.0
+#: Unsprung mass per wheel of the simulated vehicles [kg] (Table 1 of seeds/000).
+UNSPRUNG_MASS_KG = TRACK_PARAMETERS["paper-table1"]["unsprung_mass"]
 
 
-def hidden_cause_record(cause, *, seed, noise="5um", dt=2e-4, dx=0.05):
+def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05):
     """Simulate one passage with ``cause`` hidden in it.
 
     Parameters
@@ -68,7 +116,7 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=2e-4, dx=0.05):
              foundation_damping=rng.uniform(0.0, 0.01e6))
     truth = {"cause": cause, "L_m": L, "speed_m_s": speed, "train": train.id, "seed": seed}
     track = OneBeamTrack.from_parameters(p)
-    accel = 0.0
+    accel, irregularity = 0.0, None
     if cause == "foundation_damping":
         p["foundation_damping"] = rng.uniform(0.1e6, 0.6e6)
         speed = truth["speed_m_s"] = rng.uniform(25.0, 45.0)
@@ -80,11 +128,12 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=2e-4, dx=0.05):
             start_m=centre - length / 2, end_m=centre + length / 2, depth_m=depth))
         truth.update(z_void_mm=depth * 1e3, length_m=length, centre_m=centre)
     elif cause == "nonlinear_foundation":
-        # a heavy and a light vehicle (loaded and empty wagon, locomotive and coach);
-        # the extra modulus engages at a share of the heaviest wheel's static deflection
-        loads = np.where(train.axle_vehicle == 0, 1.0, rng.uniform(0.45, 0.7)) * loads
+        # a heavy and a light vehicle (loaded and empty wagon, locomotive and coach)
+        # on ballast that stiffens once seated: the extra modulus engages at a
+        # share of the heaviest wheel's static deflection
+        loads = np.where(train.axle_vehicle == 0, 1.0, rng.uniform(0.25, 0.7)) * loads
         z_heavy = float(elastic.peak_deflection(loads.max(), EI_UIC60, L))
-        ratio, share = rng.uniform(0.5, 1.5), rng.uniform(0.3, 0.6)
+        ratio, share = rng.uniform(0.5, 2.0), rng.uniform(0.3, 0.6)
         track = StiffeningFoundationTrack(track, ratio * p["foundation_modulus"], share * z_heavy,
                                           (-6.0, 6.0))
         truth.update(stiffening_ratio=ratio, engage_mm=share * z_heavy * 1e3)
@@ -92,19 +141,26 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=2e-4, dx=0.05):
         accel = rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 1.0)
         truth["acceleration_m_s2"] = accel
     elif cause == "discrete_supports":
-        a = rng.uniform(0.55, 0.75)
-        # pads at least 1.5 times the series stiffness; ballast gives the drawn L
-        k_series = p["foundation_modulus"] * a
-        kp = max(rng.uniform(60e6, 300e6), 1.5 * k_series)
-        kb = 1.0 / (1.0 / k_series - 1.0 / kp)
+        a, kp, kb = sleeper_supports(rng, p["foundation_modulus"])
         track = DiscreteSupportTrack.from_parameters(
             DISCRETE_TRACK_PARAMETERS, sleeper_spacing=a, pad_stiffness=kp,
             ballast_stiffness=kb, ballast_damping=p["foundation_damping"] * a,
             sleeper_x0_m=rng.uniform(0.0, a))
         truth.update(spacing_m=a, pad_stiffness_MN_per_m=kp * 1e-6,
                      L_m=track.characteristic_length_m())
+    elif cause == "track_grid_resonance":
+        # the wheels' rolling over the rail's short-wave profile sets the track grid ringing
+        speed = truth["speed_m_s"] = rng.uniform(25.0, 45.0)
+        track = track_grid(rng, p["foundation_modulus"])
+        level = int(rng.choice([5, 6]))
+        irregularity = random_profile(level, start_m=-12.0, end_m=12.0, seed=rng,
+                                      wavelength_m=(0.5, 10.0))
+        truth.update(frequency_hz=track_grid_frequency_hz(track), L_m=track.characteristic_length_m(),
+                     track_level=level)
     sim = simulate_passage(track, train, speed_m_s=speed, acceleration_m_s2=accel,
-                           wheel_loads_N=loads, sampling_rate_hz=SAMPLING_RATE_HZ, dt=dt, dx=dx)
+                           wheel_loads_N=loads, unsprung_mass_kg=UNSPRUNG_MASS_KG,
+                           sampling_rate_hz=SAMPLING_RATE_HZ, dt=dt, dx=dx,
+                           irregularity=irregularity)
     z = sim.deflection_m[:, 0]
     t = sim.time_s
     if cause == "sensor_base_motion":
@@ -114,12 +170,15 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=2e-4, dx=0.05):
             np.zeros((1, 1)), [1e5], distance_m=d, modulus=e_soil)[0] * 1e3, distance_m=d)
     elif cause == "baseline_drift":
         # a slow sinusoid (thermal drift of the reference beam), not the fit's
-        # polynomial, scaled to change by 10-60 um while the train passes
+        # polynomial, scaled to change by 10-60 um while the train passes; the
+        # passage lies on a flank (within 45 degrees of a zero crossing), where
+        # such a change does not take a sinusoid of millimetres
         period = rng.uniform(4.0, 20.0)
-        drift = np.sin(2 * np.pi * t / period + rng.uniform(0, 2 * np.pi))
         passes = sim.axle_time_s[[0, -1], 0]
+        phase = rng.uniform(-np.pi / 4, np.pi / 4) + np.pi * rng.integers(2)
+        drift = np.sin(2 * np.pi * (t - passes.mean()) / period + phase)
         change = float(np.diff(np.interp(passes, t, drift))[0])
-        drift *= rng.choice([-1.0, 1.0]) * rng.uniform(10e-6, 60e-6) / max(abs(change), 1e-3) * np.sign(change)
+        drift *= rng.choice([-1.0, 1.0]) * rng.uniform(10e-6, 60e-6) / abs(change)
         z = z + drift - drift[0]
         truth.update(drift_period_s=period,
                      drift_across_passage_mm=float(np.diff(np.interp(passes, t, drift))[0]) * 1e3)
@@ -151,3 +210,89 @@ def boussinesq_ground(wheel_x_m, loads_N, *, distance_m, modulus, poisson=0.3):
     x = np.nan_to_num(np.asarray(wheel_x_m, float), nan=1e6)
     r = np.sqrt(distance_m ** 2 + x ** 2)
     return (np.asarray(loads_N, float) * (1 - poisson ** 2) / (np.pi * modulus * r)).sum(axis=1)
+
+
+def sleeper_supports(rng, foundation_modulus):
+    """Sleeper spacing [m], pad and ballast stiffness per rail seat [N/m], drawn by ``rng``.
+
+    a = 0.55-0.75 m; pads 60-300 MN/m, at least 1.5 times the stiffness of
+    pad and ballast in series, which is ``foundation_modulus`` times a (the
+    drawn L, Eq. 8).
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    foundation_modulus : float
+        Equivalent modulus k of Eq. (8) [N/m^2].
+    """
+    a = rng.uniform(0.55, 0.75)
+    k_series = foundation_modulus * a
+    kp = max(rng.uniform(60e6, 300e6), 1.5 * k_series)
+    return a, kp, 1.0 / (1.0 / k_series - 1.0 / kp)
+
+
+def track_grid(rng, foundation_modulus):
+    """A two-layer track whose track grid rings on the ballast, parameters drawn by ``rng``.
+
+    Rail (60 kg/m) on pads and ballast of :func:`sleeper_supports`; each rail
+    seat carries half a sleeper (120-160 kg) and the ballast mass that moves
+    with it (300-1600 kg; seeds/003 Table 1 lumps 1400 kg), and a dashpot of
+    3-15 % of critical damping of that mass on the ballast spring.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    foundation_modulus : float
+        Equivalent modulus k of Eq. (8) [N/m^2].
+
+    Returns
+    -------
+    trackid.dynamics.discrete.DiscreteSupportTrack
+    """
+    a, kp, kb = sleeper_supports(rng, foundation_modulus)
+    mass = rng.uniform(120.0, 160.0) + rng.uniform(300.0, 1600.0)
+    zeta = rng.uniform(0.03, 0.15)
+    rail = DISCRETE_TRACK_PARAMETERS["rail_mass_per_length"] * a
+    return DiscreteSupportTrack.from_parameters(
+        DISCRETE_TRACK_PARAMETERS, sleeper_spacing=a, pad_stiffness=kp, ballast_stiffness=kb,
+        sleeper_mass=mass, ballast_damping=2 * zeta * np.sqrt(kb * (mass + rail)),
+        sleeper_x0_m=rng.uniform(0.0, a))
+
+
+def track_grid_frequency_hz(track, *, wheel_mass_kg=UNSPRUNG_MASS_KG, f_min_hz=5.0,
+                            f_max_hz=200.0, step_hz=0.25):
+    """Frequency of the track grid under a wheel: the lowest peak of the point receptance [Hz].
+
+    |u(omega)| at x = 0 under a unit harmonic force there, from
+    (K - omega^2 M + i omega C) u = f of the discretised track with the
+    wheel's unsprung mass resting on the rail at x = 0 (the wheel and the
+    track grid bounce together on the ballast, the P2 mode), searched upward
+    from ``f_min_hz``; the rail's own resonance on the pads lies higher.
+
+    Parameters
+    ----------
+    track : trackid.dynamics.discrete.DiscreteSupportTrack
+    wheel_mass_kg : float
+        Unsprung mass on the rail [kg] (Table 1 of seeds/000: 1000 kg).
+    """
+    d = track.discretise(core_m=(-10.0, 10.0), dx_m=0.1, absorbing_length_m=10.0)
+    sensor = d.rail_dof[np.argmin(np.abs(d.x_rail))]
+    mass = d.mass.copy()
+    mass[sensor] += wheel_mass_kg
+    band = d.stiffness_band
+    kd = band.shape[0] - 1
+    full = np.zeros((2 * kd + 1, band.shape[1]), complex)
+    full[:kd + 1] = band
+    for k in range(1, kd + 1):        # the lower band mirrors the upper one
+        full[kd + k, :-k] = band[kd - k, k:]
+    force = np.zeros(band.shape[1])
+    force[sensor] = 1.0
+    freqs = np.arange(f_min_hz, f_max_hz, step_hz)
+    amp = []
+    for w in 2 * np.pi * freqs:
+        a = full.copy()
+        a[kd] += -w * w * mass + 1j * w * d.damping
+        amp.append(abs(linalg.solve_banded((kd, kd), a, force)[sensor]))
+    amp = np.array(amp)
+    peaks = np.flatnonzero((amp[1:-1] > amp[:-2]) & (amp[1:-1] >= amp[2:])) + 1
+    return float(freqs[peaks[0] if peaks.size else np.argmax(amp)])
