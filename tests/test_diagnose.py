@@ -23,6 +23,10 @@ CASES = [
     ("sensor_base_motion", 1, "ground_mm_per_100kN", "ground_mm_per_100kN", 0.5),
     # seed 1 hides a ripple below the noise (verdict none); see the README table
     ("discrete_supports", 0, "spacing_m", "spacing_m", 0.03),
+    ("void_zone", 1, "z_void_mm", "z_void_mm", 0.3),
+    ("nonlinear_foundation", 2, "stiffening_ratio", "stiffening_ratio", 0.35),
+    # the frequency of the track grid under a wheel (trackid.hidden.track_grid_frequency_hz)
+    ("track_grid_resonance", 2, "frequency_hz", "frequency_hz", 0.25),
 ]
 
 

@@ -25,13 +25,16 @@ The base model is Eq. (10) with one L for the passage, a constant offset
                         beam, Fryba (1: eta; track mass of Table 1)
 ``void_zone``           bilinear support, Eq. (1), solved statically (3:
                         depth, length, centre)
-``nonlinear_foundation``  L_i = L (F_i / F_mean)^(-gamma) (1: gamma)
+``nonlinear_foundation``  a support that stiffens by a ratio r of k beyond
+                        the deflection z_e, solved statically like the void
+                        (2: r, z_e)
 ``sensor_base_motion``  rail minus the reference beam's foot on an elastic
                         half-space, Boussinesq (2: amplitude, distance)
 ``discrete_supports``   elastic line modulated at the sleeper spacing a
                         (3: a, two phase components)
-``track_grid_resonance``  part of the line passed through a resonant mode
-                        (3: frequency, damping ratio, share)
+``track_grid_resonance``  an oscillation of the track grid about each passing
+                        wheel, the same for every wheel (4: frequency,
+                        decay time, two phase components)
 ======================  =====================================================
 
 Gain is measured three ways: RMS before and after; the Bayesian information
@@ -39,7 +42,8 @@ criterion, charged ln(n_eff) per extra parameter, where n_eff is the sample
 count of the residual treated as AR(1) noise, n (1 - rho) / (1 + rho) with rho
 its lag-1 autocorrelation (the samples of a 2.4 kHz record are not
 independent); and the RMS on held-out axles: fitted on every other bogie, the
-extension's parameters predict the others, whose loads alone are refitted.
+extension's parameters predict the others, whose loads alone are refitted
+(measured for the findings that could win the verdict, :func:`is_candidate`).
 
 References
 ----------
@@ -51,7 +55,7 @@ from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
-from scipy import optimize, signal
+from scipy import optimize
 
 from . import elastic
 from .dynamics import steady_state_deflection
@@ -68,7 +72,11 @@ MASS_PER_LENGTH = TRACK_PARAMETERS["paper-table1"]["mass_per_length"]
 MIN_DELTA_BIC = 10.0
 #: ... and the RMS it explains, sqrt(rms_before^2 - rms_after^2), is at least
 #: this share of the noise level: smaller effects are not worth naming.
-MIN_EXPLAINED_TO_NOISE = 0.5
+MIN_EXPLAINED_TO_NOISE = 0.4
+#: Half-length of the stiffening support about the sensor that the
+#: nonlinear_foundation extension models [m]: loads farther off hardly bend the
+#: rail at the sensor.
+STIFFENING_ZONE_M = 2.5
 #: The named causes of DESIGN.md section 4, in its order.
 CAUSES = ("foundation_damping", "void_zone", "discrete_supports", "track_grid_resonance",
           "nonlinear_foundation", "sensor_base_motion", "speed_change", "baseline_drift")
@@ -216,18 +224,22 @@ def boussinesq_columns(rel_m, distance_m):
     return distance_m / np.sqrt(distance_m ** 2 + rel_m ** 2)
 
 
-def void_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_kN, spacing_m=0.15,
-                 step_m=0.08, max_iterations=20):
-    """Static deflection at the sensor over a void zone, Eq. (1) solved exactly.
+def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_kN, below=-1.0,
+                             above=0.0, spacing_m=0.15, step_m=0.08, max_iterations=20):
+    """Static deflection at the sensor where the support is bilinear, Eq. (1) solved exactly.
 
-    The rail is the infinite Winkler beam of Eq. (7)-(9) whose support is
-    missing over [start_m, end_m] (sensor at x = 0) until it has closed the gap
-    ``depth_m``. The missing support is discretised into point reactions at
-    ``spacing_m``: with G the elastic line's Green's function, the void points
-    satisfy (I - G k h D_open) u_v = u_0 + G k h D_closed z_void, where u_0 is
-    the deflection of the fully supported rail under the loads and D the
-    contact state (closed where u_v > z_void), found by an active set per
-    sample. Given the states, the deflection is linear in the loads.
+    The rail is the infinite Winkler beam of Eq. (7)-(9) (modulus k of L_m)
+    except over [start_m, end_m] (sensor at x = 0), where the support reacts
+    k (1 + below) u up to the deflection ``depth_m`` and k (1 + above) beyond
+    it, continuously: a void is below = -1, above = 0 (no support until the
+    gap is closed); a stiffening foundation is below = 0, above > 0. The
+    change of support is discretised into point reactions at ``spacing_m``:
+    with G the elastic line's Green's function and beta the change per point
+    (``below`` or ``above`` by its contact state D, over where u_v > depth),
+    (I + G k h beta) u_v = u_0 + G k h D (above - below) depth, u_0 the
+    deflection of the uniform rail under the loads; the states are found by
+    an active set per sample. Given the states, the deflection is linear in
+    the loads.
 
     Parameters
     ----------
@@ -236,11 +248,14 @@ def void_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_kN, spacing_m
     L_m, ei : float
         Characteristic length [m], bending stiffness [N m^2].
     depth_m, start_m, end_m : float
-        Void depth [m] and extent relative to the sensor [m].
+        Deflection where the support changes [m] and the extent of the
+        bilinear support relative to the sensor [m].
     loads_kN : numpy.ndarray
         Wheel loads that set the contact states [kN].
+    below, above : float
+        Support modulus minus k, relative to k, below and beyond ``depth_m`` [-].
     spacing_m : float
-        Spacing of the point reactions that discretise the void [m].
+        Spacing of the point reactions that discretise the zone [m].
     step_m : float
         The solve is made at samples this far apart in train travel and
         interpolated linearly between them [m].
@@ -250,14 +265,14 @@ def void_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_kN, spacing_m
     columns : numpy.ndarray
         Deflection per unit load (n, n_axles) [mm/kN], at the contact states of ``loads_kN``.
     gap_term : numpy.ndarray
-        Deflection due to the closed gap, (n,) [mm].
+        Deflection due to the bend of the support law at ``depth_m``, (n,) [mm].
     """
     travel = -rel_m[:, 0]
     keep = _thinned(travel, step_m)
     if keep.size < travel.size:
-        cols, gap = void_columns(rel_m[keep], L_m, ei, depth_m=depth_m, start_m=start_m,
-                                 end_m=end_m, loads_kN=loads_kN, spacing_m=spacing_m,
-                                 step_m=0.0, max_iterations=max_iterations)
+        cols, gap = bilinear_support_columns(
+            rel_m[keep], L_m, ei, depth_m=depth_m, start_m=start_m, end_m=end_m, loads_kN=loads_kN,
+            below=below, above=above, spacing_m=spacing_m, step_m=0.0, max_iterations=max_iterations)
         at = lambda y: np.interp(travel, travel[keep], y)
         return np.column_stack([at(c) for c in cols.T]), at(gap)
     length = end_m - start_m
@@ -271,20 +286,26 @@ def void_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_kN, spacing_m
     gvv = green(xv[:, None] - xv[None, :]) * k * h                    # (nv, nv)
     gsv = green(xv) * k * h                                            # (nv,)
     u0 = gva @ (loads_kN * 1e3)                                        # (n, nv) m
-    closed = u0 > depth_m
+    bend = lambda over: (above - below) * (gvv @ (over * depth_m).T).T[..., None]
+    over = u0 > depth_m
     for _ in range(max_iterations):
-        uv = _void_solve(gvv, closed, u0[..., None] + (gvv @ (closed * depth_m).T).T[..., None])[..., 0]
+        uv = _support_solve(gvv, over, below, above, u0[..., None] + bend(over))[..., 0]
         new = uv > depth_m
-        if np.array_equal(new, closed):
+        if np.array_equal(new, over):
             break
-        closed = new
-    rhs = np.concatenate([gva, (gvv @ (closed * depth_m).T).T[..., None]], axis=2)
-    sol = _void_solve(gvv, closed, rhs)                               # u_v per load, and gap part
-    opened = ~closed
-    # sensor: u_s = u_0,s + gsv (D_open u_v + D_closed z_void)
-    cols = green(x_axle) + np.einsum("v,nv,nva->na", gsv, opened, sol[..., :-1])
-    gap = np.einsum("v,nv,nv->n", gsv, opened, sol[..., -1]) + (closed * depth_m) @ gsv
+        over = new
+    sol = _support_solve(gvv, over, below, above, np.concatenate([gva, bend(over)], axis=2))
+    beta = np.where(over, above, below)
+    # sensor: u_s = u_0,s - gsv (beta u_v - D (above - below) depth)
+    cols = green(x_axle) - np.einsum("v,nv,nva->na", gsv, beta, sol[..., :-1])
+    gap = -np.einsum("v,nv,nv->n", gsv, beta, sol[..., -1]) + (above - below) * (over * depth_m) @ gsv
     return cols * 1e6, gap * 1e3
+
+
+def void_columns(rel_m, L_m, ei, **kwargs):
+    """Static deflection at the sensor over a void zone, Eq. (1): :func:`bilinear_support_columns`
+    with no support until the rail has closed the gap ``depth_m``."""
+    return bilinear_support_columns(rel_m, L_m, ei, below=-1.0, above=0.0, **kwargs)
 
 
 def _thinned(travel, step_m):
@@ -296,34 +317,37 @@ def _thinned(travel, step_m):
     return np.unique(np.r_[keep, travel.size - 1])
 
 
-def _void_solve(gvv, closed, rhs):
-    """Solve (I - G D_open) X = rhs per sample, once per distinct contact state."""
-    out = np.empty_like(rhs)
-    # a state's code: its closed points as a sum of distinct random weights
-    code = closed @ np.random.default_rng(0).uniform(1, 2, closed.shape[1])
-    codes, inverse = np.unique(code, return_inverse=True)
-    eye = np.eye(gvv.shape[0])
-    for s in range(codes.size):
-        rows = np.flatnonzero(inverse == s)
-        state = closed[rows[0]]
-        m = eye - gvv * (~state)[None, :]
-        out[rows] = np.linalg.solve(m, rhs[rows].transpose(1, 0, 2).reshape(m.shape[0], -1)
-                                    ).reshape(m.shape[0], rows.size, -1).transpose(1, 0, 2)
-    return out
+def _support_solve(gvv, over, below, above, rhs):
+    """Solve (I + G beta) X = rhs for every sample at once (batched LAPACK)."""
+    beta = np.where(over, above, below)                               # (n, nv)
+    m = np.eye(gvv.shape[0])[None] + gvv[None] * beta[:, None, :]
+    return np.linalg.solve(m, rhs)
 
 
-def resonant_columns(columns, sampling_rate_hz, frequency_hz, damping_ratio, share):
-    """Columns whose share ``share`` passes through a resonant mode [same unit].
+def ringing_columns(tau_s, frequency_hz, decay_s):
+    """The track grid ringing as each wheel passes: two columns of wave packets [-].
 
-    The mode q'' + 2 zeta w q' + w^2 q = w^2 z_static (unit static gain, the
-    track grid on its fastenings) is applied to each column in time by the
-    bilinear transform; ``share`` of the deflection follows the mode.
+    Sum over the axles of exp(-|tau| / T) (cos, sin)(2 pi f tau), tau the time
+    since the axle passed the sensor: an oscillation at the track grid's
+    frequency f, excited while a wheel rolls over the track near the sensor
+    and dying away within T on either side, with the same phase for every
+    wheel (they roll over the same rail).
+
+    Parameters
+    ----------
+    tau_s : numpy.ndarray
+        Time since each axle passed, (n, n_axles) [s].
+    frequency_hz, decay_s : float
+        f [Hz] and T [s].
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, 2)
     """
-    w = 2 * np.pi * frequency_hz
-    b, a = signal.bilinear([w * w], [1.0, 2 * damping_ratio * w, w * w], fs=sampling_rate_hz)
-    zi = signal.lfilter_zi(b, a)[:, None] * columns[:1]
-    filtered = signal.lfilter(b, a, columns, axis=0, zi=zi)[0]
-    return columns + share * (filtered - columns)
+    envelope = np.exp(-np.abs(tau_s) / decay_s)
+    phase = 2 * np.pi * frequency_hz * tau_s
+    return np.column_stack([(envelope * np.cos(phase)).sum(axis=1),
+                            (envelope * np.sin(phase)).sum(axis=1)])
 
 
 # --------------------------------------------------------------------------- models
@@ -341,7 +365,8 @@ class Model:
     start : callable
         context -> list of start vectors of the extra parameters (several: a grid).
     L_starts_m : tuple of float
-        Further starts of L tried with each of them (besides the base fit's L).
+        Further starts of L tried with each of them (besides the base fit's
+        L, which a strongly damped or voided record can throw far off).
     bounds : tuple of (lo, hi)
         Per extra parameter.
     design : callable
@@ -363,7 +388,7 @@ class Model:
     coefficients: tuple = ()
     load_dependent: bool = False
     kinematics: bool = True
-    L_starts_m: tuple = ()
+    L_starts_m: tuple = (0.7,)
 
     @property
     def n_params(self):
@@ -410,8 +435,11 @@ def _void_design(ctx, th, loads):
 
 def _nonlinear_design(ctx, th, loads):
     rel = ctx.relative_m(th["shift_s"], th["speed_m_s"])
-    ratio = np.maximum(loads, 1.0) / np.mean(np.maximum(loads, 1.0))
-    return elastic_columns(rel, th["L_m"] * ratio ** -th["gamma"], ctx.ei), _offset(ctx), None
+    cols, bend = bilinear_support_columns(
+        rel, th["L_m"], ctx.ei, depth_m=th["engage_mm"] * 1e-3, start_m=-STIFFENING_ZONE_M,
+        end_m=STIFFENING_ZONE_M, loads_kN=loads, below=0.0, above=th["stiffening_ratio"],
+        spacing_m=0.25)
+    return cols, _offset(ctx), bend
 
 
 def _base_motion_design(ctx, th, loads):
@@ -428,12 +456,9 @@ def _discrete_design(ctx, th, loads):
 
 
 def _resonance_design(ctx, th, loads):
-    # the mode filters in time: apply it on the uniform record grid, then pick the samples
-    grid, rows = _uniform_grid(ctx)
-    rel = ctx.offsets_m[None, :] - th["speed_m_s"] * (grid - ctx.t_ref_s - th["shift_s"])[:, None]
-    cols = resonant_columns(elastic_columns(rel, th["L_m"], ctx.ei), ctx.sampling_rate_hz,
-                            th["frequency_hz"], th["damping_ratio"], th["share"])
-    return cols[rows], _offset(ctx), None
+    rel = ctx.relative_m(th["shift_s"], th["speed_m_s"])
+    ringing = ringing_columns(-rel / th["speed_m_s"], th["frequency_hz"], th["decay_s"])
+    return elastic_columns(rel, th["L_m"], ctx.ei), np.hstack([_offset(ctx), ringing]), None
 
 
 def _uniform_grid(ctx):
@@ -451,12 +476,19 @@ def _void_start(ctx):
     return [[0.0, 1.2, 0.0]] + [[f * peak, length, 0.0] for f in (0.3, 0.7) for length in (1.2, 2.5, 4.0)]
 
 
+def _stiffening_start(ctx):
+    peak = np.percentile(ctx.z_mm, 99.5)
+    # ratio 0 is the base model; else the stiffer support engages at a share of the deepest basin
+    return [[0.0, 0.5 * peak]] + [[r, f * peak] for r in (0.5, 1.5) for f in (0.3, 0.6)]
+
+
 def _spacing_start(ctx):
     return [[a, 0.0, 0.0] for a in (0.55, 0.6, 0.65, 0.72)]
 
 
 def _resonance_start(ctx):
-    return [[f, 0.1, 0.1] for f in (20.0, 35.0, 60.0, 100.0)]
+    # the track grid's band (seeds/000: 28 Hz; seeds/003: about 25 Hz) and beyond
+    return [[f, T] for f in (15.0, 22.0, 30.0, 40.0, 55.0, 75.0, 100.0) for T in (0.01, 0.03)]
 
 
 BASE = Model("eq10", (), lambda ctx: [[]], (), _base_design)
@@ -470,17 +502,19 @@ EXTENSIONS = {
                                 lambda ctx: [[0.05], [0.3]], ((0.0, 5.0),), _damped_design),
     "void_zone": Model("void_zone", ("depth_mm", "length_m", "centre_m"), _void_start,
                        ((0.0, 15.0), (0.3, 8.0), (-3.0, 3.0)), _void_design, load_dependent=True,
-                       kinematics=False, L_starts_m=(0.7,)),
-    "nonlinear_foundation": Model("nonlinear_foundation", ("gamma",), lambda ctx: [[0.0]],
-                                  ((-1.0, 1.0),), _nonlinear_design, load_dependent=True),
+                       kinematics=False),
+    "nonlinear_foundation": Model("nonlinear_foundation", ("stiffening_ratio", "engage_mm"),
+                                  _stiffening_start, ((0.0, 6.0), (0.01, 10.0)), _nonlinear_design,
+                                  load_dependent=True, kinematics=False),
     "sensor_base_motion": Model("sensor_base_motion", ("ground_mm_per_100kN", "distance_m"),
                                 lambda ctx: [[0.02, 1.5], [0.02, 3.0]], ((0.0, 1.0), (0.5, 8.0)),
                                 _base_motion_design),
     "discrete_supports": Model("discrete_supports", ("spacing_m", "cos", "sin"), _spacing_start,
                                ((0.45, 0.8), (-0.3, 0.3), (-0.3, 0.3)), _discrete_design),
-    "track_grid_resonance": Model("track_grid_resonance", ("frequency_hz", "damping_ratio", "share"),
-                                  _resonance_start, ((8.0, 200.0), (0.01, 1.0), (0.0, 1.0)),
-                                  _resonance_design, kinematics=False),
+    "track_grid_resonance": Model("track_grid_resonance", ("frequency_hz", "decay_s"),
+                                  _resonance_start, ((8.0, 200.0), (0.003, 0.2)),
+                                  _resonance_design, coefficients=("cos_mm", "sin_mm"),
+                                  kinematics=False),
 }
 
 
@@ -551,7 +585,7 @@ def _evaluate(model, ctx, theta, state_loads, *, fixed_coefficients=None):
     return ctx.z_mm - pred, loads, coef, pred
 
 
-def fit_model(model, ctx, *, base_theta=None, max_nfev=60):
+def fit_model(model, ctx, *, base_theta=None, theta0=None, max_nfev=60):
     """Fit ``model`` to the analysis samples of ``ctx`` by variable projection.
 
     Parameters
@@ -559,7 +593,11 @@ def fit_model(model, ctx, *, base_theta=None, max_nfev=60):
     model : Model
     ctx : Context
     base_theta : sequence, optional
-        Start of ``L_m, shift_s, speed_m_s`` (default from the base fit).
+        Start of ``L_m, shift_s, speed_m_s``: the base model's fit. Without
+        it (the base model itself) the start is that of ``trackid fit``,
+        tried also one axle spacing earlier and later.
+    theta0 : sequence, optional
+        The whole start (base and extra parameters): no grid of starts.
     max_nfev : int
         Function evaluations per pass of ``least_squares``.
 
@@ -568,12 +606,21 @@ def fit_model(model, ctx, *, base_theta=None, max_nfev=60):
     ExtensionFit
     """
     s = ctx.start
-    base = list(base_theta) if base_theta is not None else [s["L_m"], s["shift_s"], s["speed_m_s"]]
+    if theta0 is not None:
+        base = list(theta0[:3])
+    elif base_theta is not None:
+        base = list(base_theta)
+    else:
+        base = [s["L_m"], s["shift_s"], s["speed_m_s"]]
     v = base[2]
-    lo = np.array([0.25, -0.05, 0.9 * v] + [b[0] for b in model.bounds])
-    hi = np.array([4.0, 0.05, 1.1 * v] + [b[1] for b in model.bounds])
+    # a static line fitted to a lagging (damped) record can take each axle for
+    # its neighbour: the shift may move by one axle spacing
+    hop = float(np.min(np.diff(ctx.offsets_m)[np.diff(ctx.offsets_m) > 0])) / v
+    lo = np.array([0.25, -0.05 - hop, 0.9 * v] + [b[0] for b in model.bounds])
+    hi = np.array([4.0, 0.05 + hop, 1.1 * v] + [b[1] for b in model.bounds])
     free = np.ones(lo.size, bool)
     free[1:3] = model.kinematics
+    shifts = [base[1]] + ([base[1] - hop, base[1] + hop] if base_theta is None and theta0 is None else [])
     loads = s["loads_kN"]
     x = None
     # a load-dependent design is refitted once with the loads of the first pass
@@ -582,9 +629,14 @@ def fit_model(model, ctx, *, base_theta=None, max_nfev=60):
             full = x0.copy()
             full[free] = y
             return _evaluate(model, ctx, full, loads)[0]
-        starts = ([np.clip(np.array([L] + base[1:] + list(e), float), lo, hi)
-                   for L in (base[0],) + model.L_starts_m for e in model.start(ctx)]
-                  if x is None else [x])
+        if x is not None:
+            starts = [x]
+        elif theta0 is not None:
+            starts = [np.clip(np.asarray(theta0, float), lo, hi)]
+        else:
+            starts = [np.clip(np.array([L, shift] + base[2:] + list(e), float), lo, hi)
+                      for L in (base[0],) + model.L_starts_m for shift in shifts
+                      for e in model.start(ctx)]
         x0 = starts[0]
         if len(starts) > 1:   # a coarse grid of the extra parameters picks the start
             x0 = min(starts, key=lambda z: float(np.sum(_evaluate(model, ctx, z, loads)[0] ** 2)))
@@ -657,7 +709,7 @@ def holdout_rms(model, ctx, fitted):
         train, test = known.subset(ctx.fold == k), known.subset(ctx.fold != k)
         if train.n < 50 or test.n < 50:
             return float("nan")
-        f = fit_model(model, train, base_theta=fitted.theta[:3], max_nfev=10)
+        f = fit_model(model, train, theta0=fitted.theta, max_nfev=10)
         r = _evaluate(model, test, f.theta, fitted.loads_kN, fixed_coefficients=f.coefficients)[0]
         sq += float(r @ r)
     return float(np.sqrt(sq / ctx.n))
@@ -705,17 +757,22 @@ def delta_bic(r_before, r_after, n_params, noise_rho):
     return float(n_eff * np.log(ratio) + n_params * np.log(n_eff))
 
 
+def is_candidate(finding, noise_mm):
+    """The finding lowers the BIC by ``MIN_DELTA_BIC`` and explains at least
+    ``MIN_EXPLAINED_TO_NOISE`` noise levels of RMS."""
+    return (finding.delta_bic <= -MIN_DELTA_BIC
+            and finding.explained_mm >= MIN_EXPLAINED_TO_NOISE * noise_mm)
+
+
 def verdict(findings, noise_mm):
     """The cause whose extension wins clearly, or ``"none"``.
 
-    A finding qualifies when it lowers the BIC by ``MIN_DELTA_BIC``, does not
-    make the held-out axles worse and explains at least
-    ``MIN_EXPLAINED_TO_NOISE`` noise levels of RMS; the verdict is the
-    qualifying finding that explains most.
+    A finding qualifies when it is a candidate (:func:`is_candidate`) and
+    does not make the held-out axles worse; the verdict is the qualifying
+    finding that explains most.
     """
-    ok = [f for f in findings if f.delta_bic <= -MIN_DELTA_BIC
-          and not f.holdout_rms_after_mm > f.holdout_rms_before_mm
-          and f.explained_mm >= MIN_EXPLAINED_TO_NOISE * noise_mm]
+    ok = [f for f in findings if is_candidate(f, noise_mm)
+          and not f.holdout_rms_after_mm > f.holdout_rms_before_mm]
     if not ok:
         return "none"
     return max(ok, key=lambda f: f.explained_mm).cause
@@ -761,7 +818,8 @@ def diagnose(fit, *, causes=CAUSES, holdout=True):
     causes : sequence of str
         Cause ids to try (default all of DESIGN.md section 4).
     holdout : bool
-        Also measure the RMS on held-out bogies (doubles the cost).
+        Also measure the RMS on held-out bogies, for the findings that
+        could win the verdict (the others report NaN).
 
     Returns
     -------
@@ -773,18 +831,27 @@ def diagnose(fit, *, causes=CAUSES, holdout=True):
     ctx = context_from_fit(fit)
     base = fit_model(BASE, ctx)
     r_base = ctx.z_mm - base.prediction_mm
-    ho_base = holdout_rms(BASE, ctx, base) if holdout else float("nan")
+    nan = float("nan")
     findings, fits = [], {"eq10": base}
     for cause in causes:
         t0 = time.perf_counter()
         model = EXTENSIONS[cause]
         ext = fit_model(model, ctx, base_theta=base.theta[:3])
         r = ctx.z_mm - ext.prediction_mm
-        ho = holdout_rms(model, ctx, ext) if holdout else float("nan")
         fits[cause] = ext
         findings.append(Finding(cause, _reported(model, ext), _reported_se(model, ext),
                                 base.rms_mm, ext.rms_mm, delta_bic(r_base, r, model.n_params, ctx.noise_rho),
-                                ho_base, ho, model.n_params, time.perf_counter() - t0))
+                                nan, nan, model.n_params, time.perf_counter() - t0))
+    # held-out axles only for the candidates: the others cannot win the verdict
+    candidates = [i for i, f in enumerate(findings) if is_candidate(f, ctx.noise_mm)]
+    if holdout and candidates:
+        ho_base = holdout_rms(BASE, ctx, base)
+        for i in candidates:
+            f = findings[i]
+            t0 = time.perf_counter()
+            ho = holdout_rms(EXTENSIONS[f.cause], ctx, fits[f.cause])
+            findings[i] = replace(f, holdout_rms_before_mm=ho_base, holdout_rms_after_mm=ho,
+                                  seconds=f.seconds + time.perf_counter() - t0)
     return Diagnosis(fit.record, fit.channel, base, tuple(findings),
                      verdict(findings, ctx.noise_mm), ctx.noise_mm, ctx, fits,
                      residual_analysis(ctx, base), time.perf_counter() - t_start)
@@ -793,11 +860,6 @@ def diagnose(fit, *, causes=CAUSES, holdout=True):
 def _reported(model, ext):
     keys = model.params + model.coefficients
     out = {k: ext.parameters[k] for k in keys}
-    if model.name == "nonlinear_foundation":
-        lo, hi = ext.loads_kN.min(), ext.loads_kN.max()
-        m = ext.loads_kN.mean()
-        L = ext.parameters["L_m"]
-        out.update(L_light_m=L * (lo / m) ** -out["gamma"], L_heavy_m=L * (hi / m) ** -out["gamma"])
     if model.name == "void_zone":
         out["z_void_mm"] = out.pop("depth_mm")
     out["L_m"] = ext.parameters["L_m"]
