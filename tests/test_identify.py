@@ -157,3 +157,16 @@ def test_merged_bogie_peaks_over_soft_track(catalogue):
     assert np.sqrt(np.mean((loads / F - 1) ** 2)) < 0.01
     assert res.summary.L_m == pytest.approx(1.1, rel=0.01)
     assert res.summary.z_void_m == pytest.approx(1e-3, abs=0.02e-3)
+
+
+def test_a_solver_that_steps_into_nan_reports_the_start_unconverged():
+    """A dynamic 1.6 mm void under a freight wagon (hidden-cause seed 50) once led
+    the SQP into NaN and the fit crashed in the standard errors; it must return
+    the linear start marked unconverged, with the warning."""
+    from trackid.hidden import hidden_cause_record
+
+    rec, train, _ = hidden_cause_record("void_zone", seed=50, noise="5um")
+    fit = fit_record(rec, train)
+    assert np.isfinite(fit.summary.L_m) and all(np.isfinite(a.wheel_load_N) for a in fit.axles)
+    if not fit.converged:
+        assert any("did not converge" in w for w in fit.warnings)

@@ -766,9 +766,16 @@ def _nlp(win, groups, n_groups, F0, L0, zv0, kin0, ei, fix_kinematics, prior=Non
     lbx = np.where(free, lbx, x0)
     ubx = np.where(free, ubx, x0)
     res = solver(x0=x0, p=p, lbx=lbx, ubx=ubx)
-    stats = solver.stats()
+    stats = dict(solver.stats())
     x = np.asarray(res["x"]).ravel()
     r, jtj, jtr = rn(x, p)
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(np.asarray(jtj)))):
+        # the SQP stepped where the model is not defined: report the start (the
+        # linear solution on the L grid), unconverged, rather than NaN
+        x = x0
+        r, jtj, jtr = rn(x, p)
+        stats.update(success=False, return_status="NaN in the SQP iterations; the linear start "
+                                                  "is reported")
     r = np.asarray(r).ravel()
     jtj = np.asarray(jtj)[np.ix_(free, free)]
     dof = max(int((win.weight > 0).sum()) - int(free.sum()), 1)
