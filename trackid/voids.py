@@ -9,16 +9,18 @@ the one-beam track with the bilinear support of Eq. (1) over a void zone of
 depth z_void between ``start_m`` and ``end_m``, a foundation modulus
 k = 4 EI / L^4 (Eq. 8) for the voided zone, and the wheel loads and passage
 of the joint Eq. (10) fit held (they come from the channels the elastic line
-describes: the reference zone). Its four parameters are fitted to every
-voided channel at once by ``scipy.optimize.least_squares``, one simulation per
-evaluation.
+describes: the reference zone). Its parameters (L, the depth or, from three
+sensors on, a depth at each end, the void's centre and length) are fitted to
+every voided channel at once by ``scipy.optimize.least_squares``, one
+simulation per evaluation.
 
 What the sensors allow is stated with the answer: the depth and the
 voided-zone stiffness come with standard errors from every sensor over the
-void, the extent (start, end) only when the standard errors say that the
-sensors pin both ends down. A single sensor pins down a depth but not where
-the void starts and ends: its basin is nearly the same whether the void
-reaches 0.3 m further ahead or behind.
+void, the extent (start, end) only when at least two sensors are over the void
+and the standard errors say that they pin both ends down. From a single sensor
+the ends would rest on the model's assumed shape alone, with no second
+measurement to confirm them. A gap the rail never closes gives a lower bound
+on the depth, not a depth.
 
 References
 ----------
@@ -35,6 +37,8 @@ import numpy as np
 from scipy import optimize
 
 from . import elastic
+from .diagnose import effective_fraction
+from .dynamics import void_zone
 from .verify import one_beam_track, simulate_at_sensors
 
 #: Mesh and time step of the forward model inside the fit [m], [s]: coarser than the
@@ -239,7 +243,7 @@ def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-t
                          f"{VOID_CHANNEL_Z_M * 1e3:g} mm and the elastic line describes every channel)")
     by_name = {c.name: c for c in fit.channels}
     xs = np.array([by_name[c].sensor_x_m for c in names])
-    samples, measured = _samples(fit, record, names, xs)
+    samples, measured = _samples(fit.passage, record, [by_name[c] for c in names])
     loads = np.array([a.wheel_load_N for a in fit.axles])
     window = (xs.min() - WINDOW_MARGIN_M, xs.max() + WINDOW_MARGIN_M)
     profile = profile or ("linear" if len(names) >= MIN_SENSORS_FOR_PROFILE else "constant")
@@ -336,9 +340,9 @@ def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-t
     # the simulated rail must close the fitted gap by more than the depth's tolerance
     # somewhere at the sensors: a rail that only touches it leaves the same record as
     # one that never reaches it, and then any deeper gap fits as well
-    closes = any(np.any(sim > (d0 + (d1 - d0) * (x - start) / max(end - start, 1e-9)
-                               + DEPTH_SE_LIMIT_MM) * 1e-3)
-                 for (_, _, sim), x in zip(curves.values(), xs))
+    gap_mm = void_zone(start_m=start, end_m=end, depth_m=d0, depth_end_m=d1).depth_at(xs)
+    closes = any(np.any(sim > (g + DEPTH_SE_LIMIT_MM) * 1e-3)
+                 for (_, _, sim), g in zip(curves.values(), gap_mm))
     depth_identified = bool(closes and SE_FLOOR_MM < se[3] <= DEPTH_SE_LIMIT_MM)
     bound = float("nan")
     if not closes:
@@ -416,19 +420,18 @@ def extent_identifiability(start_se_m, end_se_m, sensor_x_m, *, limit_m=EXTENT_S
     return True, f"both ends bounded by {n} sensors over the void (standard errors <= {worst:.2f} m)"
 
 
-def _samples(fit, record, names, xs):
-    """Per channel, the sample indices fitted and the measured deflection there [m]."""
-    p = fit.passage
-    by_name = {c.name: c for c in fit.channels}
-    step = max(1, int(np.ceil(SAMPLE_SPACING_M * record.sampling_rate_hz / p.speed_m_s)))
+def _samples(passage, record, channel_fits):
+    """Per channel, the sample indices fitted and the measured deflection there,
+    its zero line removed [m]."""
+    step = max(1, int(np.ceil(SAMPLE_SPACING_M * record.sampling_rate_hz / passage.speed_m_s)))
     samples, measured = [], []
-    for name, x in zip(names, xs):
-        z = record.channels[name]
-        zero = by_name[name].zero_offset_m
-        near = np.min(np.abs(p.relative_positions(record.time, x)), axis=1) <= SAMPLE_MARGIN_M
-        rows = np.flatnonzero(near & record.valid[name] & np.isfinite(z))[::step]
+    for c in channel_fits:
+        z = record.channels[c.name]
+        near = (np.min(np.abs(passage.relative_positions(record.time, c.sensor_x_m)), axis=1)
+                <= SAMPLE_MARGIN_M)
+        rows = np.flatnonzero(near & record.valid[c.name] & np.isfinite(z))[::step]
         samples.append(rows)
-        measured.append(z[rows] - zero)
+        measured.append(z[rows] - c.zero_offset_m)
     return samples, measured
 
 
@@ -456,14 +459,14 @@ def _covariance(jac, r):
     model misfit are not independent)."""
     n, p = jac.shape
     s2 = float(r @ r) / max(n - p, 1)
-    rho = float(np.clip(r[1:] @ r[:-1] / max(r @ r, 1e-300), 0.0, 0.99))
-    return np.linalg.pinv(jac.T @ jac) * s2 * (1 + rho) / (1 - rho)
+    rho = r[1:] @ r[:-1] / max(r @ r, 1e-300)
+    return np.linalg.pinv(jac.T @ jac) * s2 / effective_fraction(rho)
 
 
 def format_void(v):
     """The void fit as readable lines (units in the text)."""
     lines = [f"record   {v.record}",
-             f"model    one-beam forward model, Eq. (1)-(6), void of constant depth; wheel loads "
+             f"model    one-beam forward model, Eq. (1)-(6), void of {v.profile} depth; wheel loads "
              f"and passage from {', '.join(v.reference) or 'the voided channels (no reference)'}",
              f"sensors  {', '.join(f'{c} at {x:+.2f} m' for c, x in zip(v.channels, v.sensor_x_m))}",
              (f"z_void   {v.depth_m * 1e3:.3f} +- {v.depth_se_m * 1e3:.3f} mm"
@@ -513,12 +516,11 @@ def plot_void(v, record, path=None):
     if v.extent_identified:
         ax.fill_between([v.start_m, v.end_m], 0, depth, color="C3", alpha=0.3,
                         label=f"void, mean {v.depth_m * 1e3:.2f} mm")
+        for x, se in ((v.start_m, v.start_se_m), (v.end_m, v.end_se_m)):
+            ax.axvspan(x - 2 * se, x + 2 * se, color="C3", alpha=0.15)
     else:   # the model's extent, drawn as an outline: the sensors do not confirm it
         ax.plot([v.start_m, v.start_m, v.end_m, v.end_m], [0, depth[0], depth[1], 0],
                 color="C3", ls="--", label=f"void {v.depth_m * 1e3:.2f} mm (extent not identified)")
-    if v.extent_identified:
-        for x, se in ((v.start_m, v.start_se_m), (v.end_m, v.end_se_m)):
-            ax.axvspan(x - 2 * se, x + 2 * se, color="C3", alpha=0.15)
     for x in v.sensor_x_m:
         ax.axvline(x, color="k", lw=0.8, ls=":")
     ax.invert_yaxis()
