@@ -841,20 +841,26 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
     t = record.time
     span = (float(t[0]), float(t[-1]))
     data, passages, noise = {}, {}, {}
+
+    def match(name, **options):
+        z, usable = data[name]
+        return find_passage(
+            t, z, usable, train.axle_positions_m, record_span_s=span, speed_m_s=speed_m_s,
+            source=f"{record.source} [{name}]" if len(names) > 1 else record.source,
+            train_name=f"train {train.id}", **options)
+
     for name in names:
         z = record.channels[name]
         usable = record.valid[name] & np.isfinite(z)
         check_downward_positive(z, usable, record.source, name)
-        peaks, passages[name] = find_passage(
-            t, z, usable, train.axle_positions_m, record_span_s=span, speed_m_s=speed_m_s,
-            source=f"{record.source} [{name}]" if len(names) > 1 else record.source,
-            train_name=f"train {train.id}")
-        data[name], noise[name] = (z, usable), peaks.noise_m
+        data[name] = (z, usable)
+        peaks, passages[name] = match(name)
+        noise[name] = peaks.noise_m
     notes = list(record.notes)
     if len(names) > 1:
-        _agree_on_direction(passages, data, t, train, span, speed_m_s, record.source, notes)
-        x = {c: float(record.sensor_x_m.get(c, np.nan)) for c in names}
         depth = {c: basin_depth(*data[c]) for c in names}
+        _agree_on_direction(passages, depth, match, notes)
+        x = {c: float(record.sensor_x_m.get(c, np.nan)) for c in names}
         passage, consistency, untimed = combine_passages(passages, record.sensor_x_m,
                                                          source=record.source, basin_depth_m=depth)
         notes += [f"{c}: its peaks may not time the axles (pattern timing "
@@ -942,6 +948,13 @@ def basin_depth(z, usable):
 LOAD_AGREEMENT = 1.15
 
 
+def median_load_ratio(loads_N, nominal_N):
+    """Median of fitted over nominal wheel loads, over the axles that have a
+    nominal load [-]; NaN when none has."""
+    ok = np.isfinite(nominal_N) & (nominal_N > 0)
+    return float(np.median(np.asarray(loads_N)[ok] / nominal_N[ok])) if ok.any() else float("nan")
+
+
 def _loads_agree(alone, nominal_N, adequate):
     """Which channels' loads, each fitted alone, agree with the most plausible one's.
 
@@ -952,35 +965,31 @@ def _loads_agree(alone, nominal_N, adequate):
     catalogue's nominal ones (median ratio nearest 1) anchors; channels whose
     median load ratio to it is within :data:`LOAD_AGREEMENT` agree with it.
     """
-    ok = np.isfinite(nominal_N) & (nominal_N > 0)
-    if not ok.any() or not adequate.any():
+    ratio = np.array([median_load_ratio(a.F_kN * 1e3, nominal_N) for a in alone])
+    if np.isnan(ratio).all() or not adequate.any():
         return np.ones(len(alone), bool)
-    ratio = np.array([np.median(a.F_kN[ok] * 1e3 / nominal_N[ok]) for a in alone])
     ratio = np.where(ratio > 0, ratio, np.nan)
     anchor = np.nanargmin(np.where(adequate, np.abs(np.log(ratio)), np.inf))
     return np.abs(np.log(ratio / ratio[anchor])) <= np.log(LOAD_AGREEMENT)
 
 
-def _agree_on_direction(passages, data, t, train, span, speed_m_s, source, notes):
+def _agree_on_direction(passages, basin_depth_m, match, notes):
     """Re-match the channels whose direction the others contradict, in place.
 
     Over a void the basins are distorted and a short symmetric train may
     match either way round at that sensor; the direction is the train's, so
     the channels' majority decides; in a tie the channel with the shallowest
-    basins (the sound track's: a void deepens and distorts them).
+    basins (the sound track's: a void deepens and distorts them). ``match``
+    (channel, direction=...) -> (peaks, passage) matches one channel again.
     """
     ways = {c: p.direction for c, p in passages.items() if not p.ambiguous_direction}
     if len(set(ways.values())) < 2:
         return
     votes = {w: sum(v == w for v in ways.values()) for w in set(ways.values())}
-    depth = {c: basin_depth(*data[c]) for c in ways}
-    best = min(ways, key=lambda c: (-votes[ways[c]], depth[c]))
+    best = min(ways, key=lambda c: (-votes[ways[c]], basin_depth_m[c]))
     way = ways[best]
     for c in [c for c, w in ways.items() if w != way]:
-        z, usable = data[c]
-        passages[c] = find_passage(t, z, usable, train.axle_positions_m, record_span_s=span,
-                                   speed_m_s=speed_m_s, source=f"{source} [{c}]",
-                                   train_name=f"train {train.id}", direction=way)[1]
+        passages[c] = match(c, direction=way)[1]
         notes.append(f"{c}: its basins alone suggested the train ran the other way round; matched "
                      f"{way} as the other channels say")
 
@@ -1096,12 +1105,9 @@ def load_plausibility_warnings(axles, train, n_channels):
     sleepers Eq. (10) fits the deeper basin with a normal L and loads two or
     three times too large. Light loads (empty wagons) are not flagged.
     """
-    nominal = train.nominal_wheel_loads_N[[a.index for a in axles]]
-    ok = np.isfinite(nominal) & (nominal > 0)
-    if not ok.any():
-        return []
-    ratio = float(np.median(np.array([a.wheel_load_N for a in axles])[ok] / nominal[ok]))
-    if ratio <= MAX_LOAD_TO_NOMINAL:
+    ratio = median_load_ratio([a.wheel_load_N for a in axles],
+                              train.nominal_wheel_loads_N[[a.index for a in axles]])
+    if not ratio > MAX_LOAD_TO_NOMINAL:     # also NaN: no nominal loads to compare with
         return []
     remedy = ("fit it with a reference-zone channel in the same record, or with --prior-load-sd, "
               "and see trackid void" if n_channels == 1 else
