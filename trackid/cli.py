@@ -2,6 +2,7 @@
 import argparse
 import json
 import sys
+from dataclasses import replace
 
 import numpy as np
 
@@ -157,7 +158,7 @@ def cmd_simulate(args):
     from .elastic import characteristic_length, rail_stiffness
     from .io import write_record
     from .params import TRACK_PARAMETERS
-    from .synth import with_lvdt_noise
+    from .synth import record_with_lvdt_noise
 
     train = load_train(args.train_file or args.train)
     p = dict(TRACK_PARAMETERS[args.params])
@@ -200,12 +201,11 @@ def cmd_simulate(args):
             "sim_dt_s": args.dt, "sim_dx_m": args.dx, "seed": args.seed,
             "sim_noise_um": args.noise_um, "sim_hum_um": args.hum_um}
     rec = sim.to_record(names=list(names), metadata=meta)
-    rng = np.random.default_rng(args.seed)
-    noisy = {k: with_lvdt_noise(z, args.sampling_rate, rng=rng, white_m=args.noise_um * 1e-6,
-                                hum_m=args.hum_um * 1e-6, quantum_m=args.quantum_um * 1e-6)
-             for k, z in rec.channels.items()}
-    rec = rec.__class__(**{**rec.__dict__, "channels": noisy,
-                           "sensor_x_m": rec.sensor_x_m if len(xs) > 1 else {}})
+    rec = record_with_lvdt_noise(rec, rng=np.random.default_rng(args.seed),
+                                 white_m=args.noise_um * 1e-6, hum_m=args.hum_um * 1e-6,
+                                 quantum_m=args.quantum_um * 1e-6)
+    if len(xs) == 1:     # one sensor: a plain single-channel record, no positions
+        rec = replace(rec, sensor_x_m={})
     write_record(args.out, rec)
     print(f"wrote {args.out} ({rec.time.size} samples, {len(xs)} channel(s))")
     return 0

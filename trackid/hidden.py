@@ -66,12 +66,9 @@ from .dynamics.discrete import (DISCRETE_TRACK_PARAMETERS, DiscreteSupportTrack,
                                 StiffeningFoundationTrack)
 from .dynamics.irregularity import random_profile
 from .params import EI_UIC60, TRACK_PARAMETERS
-from .synth import with_lvdt_noise
+from .synth import NOISE_LEVELS, with_lvdt_noise
 from .trains import Train, catalogue, load_train
 
-#: Noise levels of the benchmark [m]: white, mains hum amplitude, quantum.
-NOISE_LEVELS = {"5um": {"white_m": 5e-6, "hum_m": 2e-6, "quantum_m": 1e-6},
-                "15um": {"white_m": 15e-6, "hum_m": 5e-6, "quantum_m": 2e-6}}
 #: Causes the generator can hide ("clean" hides none).
 HIDDEN = ("clean", "foundation_damping", "void_zone", "nonlinear_foundation",
           "sensor_base_motion", "speed_change", "baseline_drift", "discrete_supports",
@@ -183,8 +180,7 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05):
         truth.update(drift_period_s=period,
                      drift_across_passage_mm=float(np.diff(np.interp(passes, t, drift))[0]) * 1e3)
     level = NOISE_LEVELS[noise] if isinstance(noise, str) else noise
-    z = with_lvdt_noise(z, SAMPLING_RATE_HZ, rng=rng, white_m=level["white_m"],
-                        hum_m=level["hum_m"], quantum_m=level["quantum_m"])
+    z = with_lvdt_noise(z, SAMPLING_RATE_HZ, rng=rng, **level)
     record = sim.to_record(metadata={"generator": f"trackid.hidden ({cause})", "seed": seed})
     record = replace(record, channels={"deflection": z}, source=f"<hidden {cause} seed {seed}>")
     return record, train, truth

@@ -7,12 +7,20 @@ fully closed within the elastic line length of the nearest axle and relaxes
 smoothly outside it, which is the picture Eq. (10) fits. Records from the
 dynamic model of Eq. (1)-(6) are made by :mod:`trackid.dynamics`.
 """
+from dataclasses import replace
+
 import numpy as np
 
 from . import elastic
 from .params import EI_UIC60
 from .passage import WINDOW_DEFAULT
 from .record import Record
+
+
+#: Named LVDT noise levels of the generated benchmarks [m]: white, mains hum
+#: amplitude, ADC step (keywords of :func:`with_lvdt_noise`).
+NOISE_LEVELS = {"5um": {"white_m": 5e-6, "hum_m": 2e-6, "quantum_m": 1e-6},
+                "15um": {"white_m": 15e-6, "hum_m": 5e-6, "quantum_m": 2e-6}}
 
 
 def with_lvdt_noise(z, sampling_rate_hz, *, rng, white_m=5e-6, hum_m=0.0, hum_hz=50.0,
@@ -41,6 +49,13 @@ def with_lvdt_noise(z, sampling_rate_hz, *, rng, white_m=5e-6, hum_m=0.0, hum_hz
     noisy = (z + white_m * rng.standard_normal(n)
              + hum_m * np.sin(2 * np.pi * hum_hz * t + rng.uniform(0, 2 * np.pi)))
     return noisy if quantum_m <= 0 else np.round(noisy / quantum_m) * quantum_m
+
+
+def record_with_lvdt_noise(record, *, rng, **levels):
+    """The record with every channel as an LVDT records it (:func:`with_lvdt_noise`
+    with ``levels``, one draw per channel in channel order)."""
+    return replace(record, channels={k: with_lvdt_noise(z, record.sampling_rate_hz, rng=rng, **levels)
+                                     for k, z in record.channels.items()})
 
 
 def elastic_line_record(train, *, speed_m_s, L_m=0.7, wheel_loads_N=None,
@@ -196,7 +211,7 @@ def voided_zone_record(train, *, speed_m_s, void, sensors, reference_x_m=-9.0,
         eta of the one-beam track [N s/m^2].
     noise : dict or str
         White, hum and quantum [m] as keys ``white_m``, ``hum_m``, ``quantum_m``,
-        or ``"5um"`` (5, 2 and 1 um) / ``"15um"`` (15, 5, 2 um).
+        or a key of :data:`NOISE_LEVELS`.
     seed : int
     dt, dx : float
         Time step [s] and mesh [m] of the simulation.
@@ -211,9 +226,7 @@ def voided_zone_record(train, *, speed_m_s, void, sensors, reference_x_m=-9.0,
     from .dynamics.discrete import DISCRETE_TRACK_PARAMETERS, DiscreteSupportTrack
     from .params import TRACK_PARAMETERS
 
-    levels = {"5um": (5e-6, 2e-6, 1e-6), "15um": (15e-6, 5e-6, 2e-6)}
-    level = (dict(zip(("white_m", "hum_m", "quantum_m"), levels[noise]))
-             if isinstance(noise, str) else noise)
+    level = NOISE_LEVELS[noise] if isinstance(noise, str) else noise
     gap = void_zone(**void)
     if support == "one-beam":
         p = TRACK_PARAMETERS["paper-table1"]
@@ -236,13 +249,9 @@ def voided_zone_record(train, *, speed_m_s, void, sensors, reference_x_m=-9.0,
                            sensor_x_m=xs, dt=dt, dx=dx)
     rec = sim.to_record(names=names, metadata={"generator": f"trackid.synth.voided_zone_record "
                                                             f"({support})", "seed": seed})
-    rng = np.random.default_rng(seed)
-    channels = {k: with_lvdt_noise(z, rec.sampling_rate_hz, rng=rng, **level)
-                for k, z in rec.channels.items()}
+    rec = record_with_lvdt_noise(rec, rng=np.random.default_rng(seed), **level)
     ei = TRACK_PARAMETERS["paper-table1"]["ei"]
     truth = {"wheel_loads_N": np.asarray(sim.inputs["wheel_loads_N"]), "L_reference_m": L_ref,
              "stiffness_reference_N_per_m": float(elastic.rail_stiffness(ei, L_ref)),
              "L_void_m": L_void_m, **void, "support": support}
-    return Record(time=rec.time, channels=channels, valid=rec.valid,
-                  sampling_rate_hz=rec.sampling_rate_hz, metadata=rec.metadata,
-                  sensor_x_m=rec.sensor_x_m, source=f"<voided zone, {support}, seed {seed}>"), truth
+    return replace(rec, source=f"<voided zone, {support}, seed {seed}>"), truth

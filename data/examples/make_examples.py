@@ -15,6 +15,7 @@ Written: ``domino_reference.csv``, ``domino_voided.csv`` (one channel each) and
 the paper's set-up), each with its generating truth in ``<name>.truth.json``.
 """
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ from trackid import elastic
 from trackid.dynamics import BilinearFoundation, OneBeamTrack, simulate_passage, void_zone
 from trackid.io import write_record
 from trackid.params import TRACK_PARAMETERS
-from trackid.synth import with_lvdt_noise
+from trackid.synth import record_with_lvdt_noise
 from trackid.trains import load_train
 
 HERE = Path(__file__).resolve().parent
@@ -48,12 +49,10 @@ def write(name, sim, names, zones, rng):
     meta = {"site": "Example line km 12.345", "rail": "left",
             "generator": "trackid.dynamics.simulate_passage (one-beam model, Eq. 1-6)"}
     rec = sim.to_record(names=names, metadata=meta)
-    channels = {k: with_lvdt_noise(z, rec.sampling_rate_hz, rng=rng,
-                                   white_m=NOISE["white_um"] * 1e-6, hum_m=NOISE["hum_um"] * 1e-6,
-                                   quantum_m=NOISE["quantum_um"] * 1e-6)
-                for k, z in rec.channels.items()}
-    rec = rec.__class__(**{**rec.__dict__, "channels": channels,
-                           "sensor_x_m": rec.sensor_x_m if len(names) > 1 else {}})
+    rec = record_with_lvdt_noise(rec, rng=rng, white_m=NOISE["white_um"] * 1e-6,
+                                 hum_m=NOISE["hum_um"] * 1e-6, quantum_m=NOISE["quantum_um"] * 1e-6)
+    if len(names) == 1:
+        rec = replace(rec, sensor_x_m={})
     write_record(HERE / f"{name}.csv", rec)
     truth = {"train": sim.inputs["train"], "speed_m_s": SPEED_M_S, "acceleration_m_s2": 0.0,
              "direction": "forward", "wheel_load_kN": [round(f * 1e-3, 4) for f in
