@@ -21,6 +21,13 @@ def best_of(fn, repeat):
     return best, out
 
 
+def print_rows(rows):
+    """Print (label, value) rows with the labels in one column."""
+    width = max(len(r[0]) for r in rows)
+    for k, v in rows:
+        print(f"{k:<{width}}  {v}")
+
+
 def twelve_vehicle_train():
     """A Re 460 with eleven EW IV coaches: 12 vehicles, 48 axles."""
     from .trains import Train, load_train
@@ -117,9 +124,7 @@ def bench_fit(repeat=5):
         ("ratio fit_record / linear", f"{t_fit / t_lin:8.1f}"),
         ("ratio casadi / scipy", f"{t_nlp / t_sp:8.2f}"),
     ]
-    width = max(len(r[0]) for r in rows)
-    for k, v in rows:
-        print(f"{k:<{width}}  {v}")
+    print_rows(rows)
 
 
 def bench_simulate(repeat=None):
@@ -170,9 +175,7 @@ def bench_void(repeat=1):
             ("one simulation, generator mesh", f"{t_fine * 1e3:.0f} ms (dx 0.05 m, dt 0.1 ms)"),
             ("ratio fit / one simulation", f"{t_fit / t_sim:.1f}"),
             ("ratio generator / fit mesh", f"{t_fine / t_sim:.1f}")]
-    width = max(len(r[0]) for r in rows)
-    for k, val in rows:
-        print(f"{k:<{width}}  {val}")
+    print_rows(rows)
 
 
 STAGES = {"fit": bench_fit, "simulate": bench_simulate, "survey": bench_survey,

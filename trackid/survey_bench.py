@@ -15,6 +15,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from .bench import print_rows
+
 #: Distinct generated records; the survey lists copies of them up to the record count.
 DISTINCT_RECORDS = 100
 
@@ -182,9 +184,7 @@ def run(repeat=1, *, n_records=1000):
                          f"{tenth:8.1f} MB after {max(len(rss) // 10, 1)} records, "
                          f"{rss[-1]:.1f} MB after {len(rss)} (growth "
                          f"{rss[-1] - tenth:+.1f} MB)  [pid {pid}]"))
-    width = max(len(r[0]) for r in rows)
-    for k, v in rows:
-        print(f"{k:<{width}}  {v}")
+    print_rows(rows)
     return {"serial_s": t_serial, "rate1": rate1, "rate2": rate2, "cpu_per_record_s": per2,
             "memory": {"1": trace1, "2": trace2}}
 
