@@ -464,7 +464,7 @@ def _resonance_design(ctx, th, loads):
 def _uniform_grid(ctx):
     """The uniform time grid from the first to the last analysis sample, and where the samples sit."""
     dt = 1.0 / ctx.sampling_rate_hz
-    lead = 0.2   # s of run-in so the filter starts at rest
+    lead = 0.2   # s of zeros ahead of the first sample (pads the residual's spectrum)
     t0 = ctx.t_s[0] - lead
     idx = np.rint((ctx.t_s - t0) / dt).astype(int)
     return t0 + dt * np.arange(idx[-1] + 1), idx
