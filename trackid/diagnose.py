@@ -23,8 +23,11 @@ The base model is Eq. (10) with one L for the passage, a constant offset
 ``speed_change``        s(t) = v t + a t^2 / 2 (1: a)
 ``foundation_damping``  steady state of a moving load on a viscoelastic Winkler
                         beam, Fryba (1: eta; track mass of Table 1)
-``void_zone``           bilinear support, Eq. (1), solved statically (3:
-                        depth, length, centre)
+``void_zone``           bilinear support, Eq. (1), solved statically, over a
+                        void under the sensor, plus the ringing of the rail
+                        that spans and closes it (5: depth, both ends,
+                        frequency, decay time; 2 phase components); it
+                        contains ``track_grid_resonance`` and must beat it
 ``nonlinear_foundation``  a support that stiffens by a ratio r of k beyond
                         the deflection z_e, solved statically like the void
                         (2: r, z_e)
@@ -51,6 +54,7 @@ References
 .. [2] Fryba, L. (1999). Vibration of Solids and Structures under Moving Loads, ch. 6.
 .. [3] Johnson, K. L. (1985). Contact Mechanics, Eq. (3.19) (Boussinesq).
 """
+import time
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
@@ -60,6 +64,7 @@ from scipy import optimize
 from . import elastic
 from .dynamics import steady_state_deflection
 from .params import TRACK_PARAMETERS
+from .identify import MAX_LOAD_TO_NOMINAL
 from .passage import noise_level
 
 #: Samples within this distance of an axle enter the diagnosis [m].
@@ -111,6 +116,10 @@ class Context:
     sampling_rate_hz : float
     nearest : numpy.ndarray of int
         Nearest axle of each sample (base kinematics).
+    max_loads_kN : numpy.ndarray
+        Upper bound of each wheel load (passage order) [kN]:
+        ``MAX_LOAD_TO_NOMINAL`` times the catalogue's nominal load, inf where
+        it gives none.
     known_loads_kN : numpy.ndarray, optional
         Loads of the axles with no samples of their own (held-out folds): their
         basins' tails still reach the samples and are modelled with these loads.
@@ -128,6 +137,7 @@ class Context:
     span_s: tuple
     sampling_rate_hz: float
     nearest: np.ndarray
+    max_loads_kN: np.ndarray
     known_loads_kN: np.ndarray = None
 
     @property
@@ -176,13 +186,16 @@ def context_from_fit(fit, *, margin_m=ANALYSIS_MARGIN_M, sample_spacing_m=ANALYS
     times = p.axle_times()
     # constant-speed start: the straight line through the axle passes
     v, t0 = np.polyfit(times - p.t_ref_s, p.offsets_m, 1)
-    loads = {a.index: a.wheel_load_N * 1e-3 for a in fit.axles}
+    by_index = {a.index: a for a in fit.axles}
+    axles = [by_index[int(i)] for i in p.axle_order]
+    nominal = np.array([a.nominal_wheel_load_N * 1e-3 for a in axles])
+    upper = np.where(np.isfinite(nominal), MAX_LOAD_TO_NOMINAL * nominal, np.inf)
     start = {"L_m": fit.summary.L_m, "shift_s": -t0 / v, "speed_m_s": v,
-             "loads_kN": np.array([loads[int(i)] for i in p.axle_order])}
+             "loads_kN": np.minimum([a.wheel_load_N * 1e-3 for a in axles], upper)}
     noise, rho = noise_model(t, z, rel, lag=step, fallback_m=noise_level(z))
     return Context(t[rows], z[rows] * 1e3, p.t_ref_s, p.offsets_m.copy(),
                    bogie[nearest[rows]] % 2, noise * 1e3, rho, fit.ei, start,
-                   (float(times.min()), float(times.max())), fs, nearest[rows])
+                   (float(times.min()), float(times.max())), fs, nearest[rows], upper)
 
 
 def _bogie_index(offsets_m, max_spacing_m=3.5):
@@ -363,7 +376,8 @@ class Model:
         Names of the extra nonlinear parameters (the base ones are
         ``L_m, shift_s, speed_m_s``).
     start : callable
-        context -> list of start vectors of the extra parameters (several: a grid).
+        (context, fits) -> list of start vectors of the extra parameters (several:
+        a grid); ``fits`` holds the extensions fitted before, by cause.
     L_starts_m : tuple of float
         Further starts of L tried with each of them (besides the base fit's
         L, which a strongly damped or voided record can throw far off).
@@ -378,6 +392,14 @@ class Model:
         the fit is repeated with the loads of the previous pass.
     kinematics : bool
         Refit the time shift and speed with the shape (else held at the base's).
+    nests : tuple of str
+        Causes whose models this one contains (it reduces to them at some of
+        its parameters): it is fitted after them and must beat them by the
+        BIC margin to take the verdict from them.
+    defining : str, optional
+        The reported parameter that must differ from zero by two standard
+        errors for a finding: a void of zero depth still changes the model
+        (the zone's support becomes tensionless) but is not a void.
     """
 
     name: str
@@ -389,6 +411,8 @@ class Model:
     load_dependent: bool = False
     kinematics: bool = True
     L_starts_m: tuple = (0.7,)
+    nests: tuple = ()
+    defining: str = None
 
     @property
     def n_params(self):
@@ -426,11 +450,12 @@ def _damped_design(ctx, th, loads):
 
 def _void_design(ctx, th, loads):
     rel = ctx.relative_m(th["shift_s"], th["speed_m_s"])
-    half = 0.5 * th["length_m"]
     cols, gap = void_columns(rel, th["L_m"], ctx.ei, depth_m=th["depth_mm"] * 1e-3,
-                             start_m=th["centre_m"] - half, end_m=th["centre_m"] + half,
-                             loads_kN=loads)
-    return cols, _offset(ctx), gap
+                             start_m=th["start_m"], end_m=th["end_m"], loads_kN=loads)
+    # a rail that spans the void and closes it rings at the span's frequency
+    # (seeds/000 Fig. 6-7): the same wave packets as a ringing track grid
+    ringing = ringing_columns(-rel / th["speed_m_s"], th["frequency_hz"], th["decay_s"])
+    return cols, np.hstack([_offset(ctx), ringing]), gap
 
 
 def _nonlinear_design(ctx, th, loads):
@@ -470,44 +495,55 @@ def _uniform_grid(ctx):
     return t0 + dt * np.arange(idx[-1] + 1), idx
 
 
-def _void_start(ctx):
+def _void_start(ctx, fits):
     peak = np.percentile(ctx.z_mm, 99.5)
-    # depth 0 is the base model: the fit is never worse than no void
-    return [[0.0, 1.2, 0.0]] + [[f * peak, length, 0.0] for f in (0.3, 0.7) for length in (1.2, 2.5, 4.0)]
+    # the ringing starts where the track grid's ringing was fitted, else at the span's ~30 Hz
+    ring = fits.get("track_grid_resonance")
+    f, T = (ring.parameters["frequency_hz"], ring.parameters["decay_s"]) if ring else (30.0, 0.03)
+    # depth 0 is the ringing alone: the fit is never worse than no void
+    return [[0.0, -0.6, 0.6, f, T]] + [[d * peak, -0.5 * length, 0.5 * length, f, T]
+                                       for d in (0.3, 0.7) for length in (1.2, 2.5, 4.0)]
 
 
-def _stiffening_start(ctx):
+def _stiffening_start(ctx, fits):
     peak = np.percentile(ctx.z_mm, 99.5)
     # ratio 0 is the base model; else the stiffer support engages at a share of the deepest basin
     return [[0.0, 0.5 * peak]] + [[r, f * peak] for r in (0.5, 1.5) for f in (0.3, 0.6)]
 
 
-def _spacing_start(ctx):
+def _spacing_start(ctx, fits):
     return [[a, 0.0, 0.0] for a in (0.55, 0.6, 0.65, 0.72)]
 
 
-def _resonance_start(ctx):
+def _resonance_start(ctx, fits):
     # the track grid's band (seeds/000: 28 Hz; seeds/003: about 25 Hz) and beyond
     return [[f, T] for f in (15.0, 22.0, 30.0, 40.0, 55.0, 75.0, 100.0) for T in (0.01, 0.03)]
 
 
-BASE = Model("eq10", (), lambda ctx: [[]], (), _base_design)
+def _no_start(ctx, fits):
+    return [[]]
+
+
+BASE = Model("eq10", (), _no_start, (), _base_design)
 
 EXTENSIONS = {
-    "baseline_drift": Model("baseline_drift", (), lambda ctx: [[]], (), _drift_design,
+    "baseline_drift": Model("baseline_drift", (), _no_start, (), _drift_design,
                             coefficients=("drift_P1_mm", "drift_P2_mm")),
-    "speed_change": Model("speed_change", ("acceleration_m_s2",), lambda ctx: [[0.0]],
+    "speed_change": Model("speed_change", ("acceleration_m_s2",), lambda ctx, fits: [[0.0]],
                           ((-3.0, 3.0),), _base_design),
     "foundation_damping": Model("foundation_damping", ("damping_MN_s_per_m2",),
-                                lambda ctx: [[0.05], [0.3]], ((0.0, 5.0),), _damped_design),
-    "void_zone": Model("void_zone", ("depth_mm", "length_m", "centre_m"), _void_start,
-                       ((0.0, 15.0), (0.3, 8.0), (-3.0, 3.0)), _void_design, load_dependent=True,
-                       kinematics=False),
+                                lambda ctx, fits: [[0.05], [0.3]], ((0.0, 5.0),), _damped_design),
+    # the void named is one under the sensor: its ends lie on either side, at
+    # least 0.3 m off (half a sleeper bay, the shortest unsupported rail)
+    "void_zone": Model("void_zone", ("depth_mm", "start_m", "end_m", "frequency_hz", "decay_s"),
+                       _void_start, ((0.0, 15.0), (-4.5, -0.3), (0.3, 4.5), (8.0, 200.0), (0.003, 0.2)),
+                       _void_design, coefficients=("cos_mm", "sin_mm"), load_dependent=True,
+                       kinematics=False, nests=("track_grid_resonance",), defining="z_void_mm"),
     "nonlinear_foundation": Model("nonlinear_foundation", ("stiffening_ratio", "engage_mm"),
                                   _stiffening_start, ((0.0, 6.0), (0.01, 10.0)), _nonlinear_design,
                                   load_dependent=True, kinematics=False),
     "sensor_base_motion": Model("sensor_base_motion", ("ground_mm_per_100kN", "distance_m"),
-                                lambda ctx: [[0.02, 1.5], [0.02, 3.0]], ((0.0, 1.0), (0.5, 8.0)),
+                                lambda ctx, fits: [[0.02, 1.5], [0.02, 3.0]], ((0.0, 1.0), (0.5, 8.0)),
                                 _base_motion_design),
     "discrete_supports": Model("discrete_supports", ("spacing_m", "cos", "sin"), _spacing_start,
                                ((0.45, 0.8), (-0.3, 0.3), (-0.3, 0.3)), _discrete_design),
@@ -560,6 +596,26 @@ def _linear(A, b):
         return np.linalg.lstsq(A, b, rcond=None)[0]
 
 
+def _bounded_loads(A, E, b, upper):
+    """Least squares of [A E] [loads; c] = b with loads <= ``upper`` (active set).
+
+    A load above its bound is held at it and the others refitted, until none
+    is above: a wheel carries at most ``MAX_LOAD_TO_NOMINAL`` times its
+    vehicle's nominal load, so a deeper basin than the train's loads can make
+    must be the track's (over a void the free loads of Eq. (10) come out two
+    or three times too large).
+    """
+    held = np.zeros(A.shape[1], bool)
+    while True:
+        x = _linear(np.hstack([A[:, ~held], E]), b - A[:, held] @ upper[held])
+        loads = upper.copy()
+        loads[~held] = x[:(~held).sum()]
+        over = loads > upper
+        if not over.any():
+            return loads, x[(~held).sum():]
+        held |= over
+
+
 def _evaluate(model, ctx, theta, state_loads, *, fixed_coefficients=None):
     """Variable projection at ``theta``: (residual [mm], loads [kN], coefficients, prediction).
 
@@ -576,16 +632,15 @@ def _evaluate(model, ctx, theta, state_loads, *, fixed_coefficients=None):
         A = A * ctx.active[None, :]
     b = ctx.z_mm - f
     if fixed_coefficients is None:
-        x = _linear(np.hstack([A, E]), b)
-        loads, coef = x[:A.shape[1]], x[A.shape[1]:]
+        loads, coef = _bounded_loads(A, E, b, ctx.max_loads_kN)
     else:
         coef = fixed_coefficients
-        loads = _linear(A, b - E @ coef)
+        loads = _bounded_loads(A, E[:, :0], b - E @ coef, ctx.max_loads_kN)[0]
     pred = A @ loads + E @ coef + f
     return ctx.z_mm - pred, loads, coef, pred
 
 
-def fit_model(model, ctx, *, base_theta=None, theta0=None, max_nfev=60):
+def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=60):
     """Fit ``model`` to the analysis samples of ``ctx`` by variable projection.
 
     Parameters
@@ -598,6 +653,8 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, max_nfev=60):
         tried also one axle spacing earlier and later.
     theta0 : sequence, optional
         The whole start (base and extra parameters): no grid of starts.
+    fits : dict, optional
+        Extensions fitted before (cause -> ExtensionFit), for ``model.start``.
     max_nfev : int
         Function evaluations per pass of ``least_squares``.
 
@@ -622,6 +679,8 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, max_nfev=60):
     free[1:3] = model.kinematics
     shifts = [base[1]] + ([base[1] - hop, base[1] + hop] if base_theta is None and theta0 is None else [])
     loads = s["loads_kN"]
+    # the L of the models this one contains, so that it starts where they ended
+    nested_L = tuple(fits[c].parameters["L_m"] for c in model.nests if c in (fits or {}))
     x = None
     # a load-dependent design is refitted once with the loads of the first pass
     for k in range(2 if model.load_dependent else 1):
@@ -635,8 +694,8 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, max_nfev=60):
             starts = [np.clip(np.asarray(theta0, float), lo, hi)]
         else:
             starts = [np.clip(np.array([L, shift] + base[2:] + list(e), float), lo, hi)
-                      for L in (base[0],) + model.L_starts_m for shift in shifts
-                      for e in model.start(ctx)]
+                      for L in (base[0],) + model.L_starts_m + nested_L for shift in shifts
+                      for e in model.start(ctx, fits or {})]
         x0 = starts[0]
         if len(starts) > 1:   # a coarse grid of the extra parameters picks the start
             x0 = min(starts, key=lambda z: float(np.sum(_evaluate(model, ctx, z, loads)[0] ** 2)))
@@ -731,6 +790,7 @@ class Finding:
     holdout_rms_after_mm: float
     n_params: int
     seconds: float
+    beats: dict = field(default_factory=dict)
 
     @property
     def explained_mm(self):
@@ -742,7 +802,8 @@ class Finding:
                 "rms_before_mm": self.rms_before_mm, "rms_after_mm": self.rms_after_mm,
                 "explained_rms_mm": self.explained_mm, "delta_bic": self.delta_bic,
                 "holdout_rms_before_mm": self.holdout_rms_before_mm,
-                "holdout_rms_after_mm": self.holdout_rms_after_mm, "seconds": self.seconds}
+                "holdout_rms_after_mm": self.holdout_rms_after_mm,
+                "delta_bic_over_nested": self.beats, "seconds": self.seconds}
 
 
 def delta_bic(r_before, r_after, n_params, noise_rho):
@@ -758,10 +819,13 @@ def delta_bic(r_before, r_after, n_params, noise_rho):
 
 
 def is_candidate(finding, noise_mm):
-    """The finding lowers the BIC by ``MIN_DELTA_BIC`` and explains at least
-    ``MIN_EXPLAINED_TO_NOISE`` noise levels of RMS."""
+    """The finding lowers the BIC by ``MIN_DELTA_BIC``, explains at least
+    ``MIN_EXPLAINED_TO_NOISE`` noise levels of RMS, and its model's defining
+    parameter (``Model.defining``) is two standard errors from zero."""
+    name = EXTENSIONS[finding.cause].defining if finding.cause in EXTENSIONS else None
     return (finding.delta_bic <= -MIN_DELTA_BIC
-            and finding.explained_mm >= MIN_EXPLAINED_TO_NOISE * noise_mm)
+            and finding.explained_mm >= MIN_EXPLAINED_TO_NOISE * noise_mm
+            and (name is None or abs(finding.parameters[name]) > 2 * finding.se[name]))
 
 
 def verdict(findings, noise_mm):
@@ -769,13 +833,20 @@ def verdict(findings, noise_mm):
 
     A finding qualifies when it is a candidate (:func:`is_candidate`) and
     does not make the held-out axles worse; the verdict is the qualifying
-    finding that explains most.
+    finding that explains most, unless its model contains a qualifying one
+    (``Model.nests``) whose BIC it does not beat by ``MIN_DELTA_BIC``
+    (``Finding.beats``): then the contained, simpler one.
     """
-    ok = [f for f in findings if is_candidate(f, noise_mm)
-          and not f.holdout_rms_after_mm > f.holdout_rms_before_mm]
+    ok = {f.cause: f for f in findings if is_candidate(f, noise_mm)
+          and not f.holdout_rms_after_mm > f.holdout_rms_before_mm}
     if not ok:
         return "none"
-    return max(ok, key=lambda f: f.explained_mm).cause
+    best = max(ok.values(), key=lambda f: f.explained_mm)
+    # a model that contains a qualifying one must beat it, not only match it
+    for inner in EXTENSIONS[best.cause].nests:
+        if inner in ok and best.beats.get(inner, 0.0) > -MIN_DELTA_BIC:
+            return inner
+    return best.cause
 
 
 @dataclass(frozen=True)
@@ -799,7 +870,8 @@ class Diagnosis:
     def to_dict(self):
         return {"schema": "trackid.diagnose/1", "record": self.record, "channel": self.channel,
                 "base_model": "eq10",
-                "base": {"description": "Eq. (10): one L, constant offset (z_void), constant "
+                "base": {"description": "Eq. (10): one L, constant offset (z_void), wheel loads at most "
+                                        f"{MAX_LOAD_TO_NOMINAL:g} x nominal, constant "
                                         f"speed, samples within {ANALYSIS_MARGIN_M:g} m of an axle",
                          "parameters": self.base.parameters, "rms_mm": self.base.rms_mm},
                 "noise_mm": self.noise_mm, "noise_lag1_correlation": self.context.noise_rho,
@@ -825,23 +897,30 @@ def diagnose(fit, *, causes=CAUSES, holdout=True):
     -------
     Diagnosis
     """
-    import time
-
     t_start = time.perf_counter()
     ctx = context_from_fit(fit)
     base = fit_model(BASE, ctx)
     r_base = ctx.z_mm - base.prediction_mm
     nan = float("nan")
-    findings, fits = [], {"eq10": base}
-    for cause in causes:
-        t0 = time.perf_counter()
+    found, fits = {}, {"eq10": base}
+
+    def record(cause, ext, seconds):
         model = EXTENSIONS[cause]
-        ext = fit_model(model, ctx, base_theta=base.theta[:3])
         r = ctx.z_mm - ext.prediction_mm
         fits[cause] = ext
-        findings.append(Finding(cause, _reported(model, ext), _reported_se(model, ext),
-                                base.rms_mm, ext.rms_mm, delta_bic(r_base, r, model.n_params, ctx.noise_rho),
-                                nan, nan, model.n_params, time.perf_counter() - t0))
+        found[cause] = Finding(cause, _reported(model, ext), _reported_se(model, ext), base.rms_mm,
+                               ext.rms_mm, delta_bic(r_base, r, model.n_params, ctx.noise_rho),
+                               nan, nan, model.n_params, seconds)
+
+    # nested models after the ones they contain (their starts build on them)
+    for cause in sorted(causes, key=lambda c: len(EXTENSIONS[c].nests)):
+        t0 = time.perf_counter()
+        record(cause, fit_model(EXTENSIONS[cause], ctx, base_theta=base.theta[:3], fits=fits),
+               time.perf_counter() - t0)
+        for inner in EXTENSIONS[cause].nests:
+            if inner in found:
+                _compare_nested(ctx, cause, inner, fits, found, record)
+    findings = [found[c] for c in causes]
     # held-out axles only for the candidates: the others cannot win the verdict
     candidates = [i for i, f in enumerate(findings) if is_candidate(f, ctx.noise_mm)]
     if holdout and candidates:
@@ -857,11 +936,33 @@ def diagnose(fit, *, causes=CAUSES, holdout=True):
                      residual_analysis(ctx, base), time.perf_counter() - t_start)
 
 
+def _compare_nested(ctx, outer, inner, fits, found, record):
+    """Set ``found[outer].beats[inner]``: the BIC of ``outer`` minus that of ``inner``.
+
+    The inner model is first refitted from the outer fit's shared
+    parameters and kept if that fits better (its own start grid may have
+    missed the optimum the outer fit found).
+    """
+    t0 = time.perf_counter()
+    o, i = fits[outer], fits[inner]
+    model = EXTENSIONS[inner]
+    shared = dict(zip(BASE_PARAMS + EXTENSIONS[outer].params, o.theta))
+    again = fit_model(model, ctx, theta0=[shared[k] for k in BASE_PARAMS + model.params])
+    if again.rms_mm < i.rms_mm:
+        record(inner, again, found[inner].seconds + time.perf_counter() - t0)
+        i = again
+    gain = delta_bic(ctx.z_mm - i.prediction_mm, ctx.z_mm - o.prediction_mm,
+                     o.n_params - i.n_params, ctx.noise_rho)
+    found[outer] = replace(found[outer], beats={**found[outer].beats, inner: gain})
+
+
 def _reported(model, ext):
     keys = model.params + model.coefficients
     out = {k: ext.parameters[k] for k in keys}
     if model.name == "void_zone":
         out["z_void_mm"] = out.pop("depth_mm")
+        out["length_m"] = out["end_m"] - out["start_m"]
+        out["centre_m"] = 0.5 * (out["end_m"] + out["start_m"])
     out["L_m"] = ext.parameters["L_m"]
     return out
 

@@ -505,6 +505,7 @@ class AxleFit:
     wheel_load_N: float
     wheel_load_se_N: float
     peak_found: bool
+    nominal_wheel_load_N: float = float("nan")   # the catalogue's, NaN where it gives none
 
 
 @dataclass(frozen=True)
@@ -1059,9 +1060,10 @@ def _result(record, names, x, train, passage, groups, n_g, grouping, sol, whole,
     times = passage.axle_times(x[names[0]])
     vehicle = train.axle_vehicle
     peak = passage.peak_time_s
+    nominal = train.nominal_wheel_loads_N
     axles = sorted((AxleFit(int(order[i]), int(vehicle[order[i]]), float(times[i]),
                             float(sol.F_kN[i]) * 1e3, float(se[i]) * 1e3,
-                            bool(np.isfinite(peak[i]))) for i in range(n)),
+                            bool(np.isfinite(peak[i])), float(nominal[order[i]])) for i in range(n)),
                    key=lambda a: a.index)
     sd = np.sqrt(np.maximum(np.diag(sol.cov), 1e-300))
     corr = sol.cov / np.outer(sd, sd)
