@@ -7,11 +7,13 @@ cases are in ``python -m trackid.diagnose_table`` (README).
 """
 import argparse
 import json
+from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from trackid import diagnose_cli
-from trackid.diagnose import diagnose
+from trackid.diagnose import Finding, _bounded_loads, diagnose, is_candidate, verdict
 from trackid.hidden import hidden_cause_record
 from trackid.identify import fit_record
 
@@ -24,6 +26,9 @@ CASES = [
     # seed 1 hides a ripple below the noise (verdict none); see the README table
     ("discrete_supports", 0, "spacing_m", "spacing_m", 0.03),
     ("void_zone", 1, "z_void_mm", "z_void_mm", 0.3),
+    # 3.8 mm under 1.3 m at 40 m/s: the rail spans the void and rings at 27 Hz;
+    # without the ringing in the void extension this was named track_grid_resonance
+    ("void_zone", 24, "z_void_mm", "z_void_mm", 0.3),
     ("nonlinear_foundation", 2, "stiffening_ratio", "stiffening_ratio", 0.35),
     # the frequency of the track grid under a wheel (trackid.hidden.track_grid_frequency_hz)
     ("track_grid_resonance", 2, "frequency_hz", "frequency_hz", 0.25),
@@ -35,7 +40,8 @@ def diagnosed(cause, seed):
     return diagnose(fit_record(record, train), holdout=False), truth
 
 
-@pytest.mark.parametrize("cause, seed, name, truth_name, tol", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize("cause, seed, name, truth_name, tol", CASES,
+                         ids=[f"{c[0]}-{c[1]}" for c in CASES])
 def test_hidden_cause_is_named_and_its_parameter_found(cause, seed, name, truth_name, tol):
     d, truth = diagnosed(cause, seed)
     assert d.verdict == cause, [(f.cause, f.delta_bic, f.explained_mm) for f in d.findings]
@@ -88,3 +94,36 @@ def _train_toml(train):
                 f"length_m = {v.length_m}",
                 f"nominal_wheel_load_kN = {list(v.nominal_wheel_load_kN)}"]
     return "\n".join(out) + "\n"
+
+
+def _finding(cause, delta_bic, explained_mm, **kw):
+    nan = float("nan")
+    return Finding(cause, kw.pop("parameters", {}), kw.pop("se", {}), 1.0,
+                   float(np.sqrt(1.0 - explained_mm ** 2)), delta_bic, nan, nan, 3, 0.0, **kw)
+
+
+def test_a_model_must_beat_the_model_it_contains():
+    # the void extension contains the track-grid one: explaining a little more is not enough
+    void = dict(parameters={"z_void_mm": 2.0}, se={"z_void_mm": 0.1})
+    ring = _finding("track_grid_resonance", -500.0, 0.50)
+    assert verdict([ring, _finding("void_zone", -505.0, 0.51, beats={"track_grid_resonance": -5.0},
+                                   **void)], 0.01) == "track_grid_resonance"
+    assert verdict([ring, _finding("void_zone", -600.0, 0.51, beats={"track_grid_resonance": -100.0},
+                                   **void)], 0.01) == "void_zone"
+
+
+def test_a_void_of_no_depth_is_no_finding():
+    # depth 0 still changes the model (a tensionless zone): it must not name a void
+    flat = _finding("void_zone", -500.0, 0.5, parameters={"z_void_mm": 1e-17}, se={"z_void_mm": 0.0})
+    assert not is_candidate(flat, 0.005)
+    assert is_candidate(replace(flat, parameters={"z_void_mm": 0.5}), 0.005)
+
+
+def test_wheel_loads_are_held_at_their_bound():
+    rng = np.random.default_rng(0)
+    A, E = rng.normal(size=(200, 3)), np.ones((200, 1))
+    b = A @ np.array([1.0, 3.0, 1.0]) + 0.2
+    loads, coef = _bounded_loads(A, E, b, np.array([2.0, 2.0, 2.0]))
+    assert loads[1] == 2.0 and np.all(loads <= 2.0)
+    free, _ = _bounded_loads(A, E, b, np.full(3, np.inf))
+    assert free == pytest.approx([1.0, 3.0, 1.0]) and loads[0] != pytest.approx(1.0)

@@ -84,3 +84,15 @@ def test_joint_passage_refuses_a_wrong_sensor_position(catalogue):
         P.combine_passages(per, {"void": 0.0, "ref": -5.0}, source="two.csv")
     with pytest.raises(RecordError, match="no sensor position"):
         P.combine_passages(per, {"void": 0.0})
+
+
+def test_a_ringing_voided_span_does_not_hide_the_train():
+    # 2-4 mm voids over 2-4 m ring at 20-40 Hz with peaks as tall as the axles'
+    # and as frequent as a bogie's axles: the bogie centres are matched on a
+    # record smoothed over 0.05 s (this record was refused before)
+    from trackid.hidden import hidden_cause_record
+    from trackid.identify import fit_record
+
+    record, train, truth = hidden_cause_record("void_zone", seed=32)
+    fit = fit_record(record, train)
+    assert fit.passage.speed_m_s == pytest.approx(truth["speed_m_s"], rel=0.01)

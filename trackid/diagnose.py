@@ -25,8 +25,9 @@ The base model is Eq. (10) with one L for the passage, a constant offset
                         beam, Fryba (1: eta; track mass of Table 1)
 ``void_zone``           bilinear support, Eq. (1), solved statically, over a
                         void under the sensor, plus the ringing of the rail
-                        that spans and closes it (5: depth, both ends,
-                        frequency, decay time; 2 phase components); it
+                        that spans and closes it (5: depth, length, the
+                        sensor's place in it, frequency, decay time; 2 phase
+                        components); it
                         contains ``track_grid_resonance`` and must beat it
 ``nonlinear_foundation``  a support that stiffens by a ratio r of k beyond
                         the deflection z_e, solved statically like the void
@@ -396,10 +397,15 @@ class Model:
         Causes whose models this one contains (it reduces to them at some of
         its parameters): it is fitted after them and must beat them by the
         BIC margin to take the verdict from them.
+    polish : int
+        How many of the best starts of the grid are refined (the start's cost
+        ranks them poorly where the optimum lies across a change of contact
+        states).
     defining : str, optional
         The reported parameter that must differ from zero by two standard
-        errors for a finding: a void of zero depth still changes the model
-        (the zone's support becomes tensionless) but is not a void.
+        errors (and a deflection by the noise too) for a finding: a void of
+        zero depth still changes the model (the zone's support becomes
+        tensionless) but is not a void.
     """
 
     name: str
@@ -413,6 +419,7 @@ class Model:
     L_starts_m: tuple = (0.7,)
     nests: tuple = ()
     defining: str = None
+    polish: int = 1
 
     @property
     def n_params(self):
@@ -450,12 +457,19 @@ def _damped_design(ctx, th, loads):
 
 def _void_design(ctx, th, loads):
     rel = ctx.relative_m(th["shift_s"], th["speed_m_s"])
+    centre, half = _void_centre(th), 0.5 * th["length_m"]
     cols, gap = void_columns(rel, th["L_m"], ctx.ei, depth_m=th["depth_mm"] * 1e-3,
-                             start_m=th["start_m"], end_m=th["end_m"], loads_kN=loads)
+                             start_m=centre - half, end_m=centre + half, loads_kN=loads)
     # a rail that spans the void and closes it rings at the span's frequency
     # (seeds/000 Fig. 6-7): the same wave packets as a ringing track grid
     ringing = ringing_columns(-rel / th["speed_m_s"], th["frequency_hz"], th["decay_s"])
     return cols, np.hstack([_offset(ctx), ringing]), gap
+
+
+def _void_centre(th):
+    """Centre of the void relative to the sensor [m], from its length and the
+    sensor's place in it (``position``: -1 and 1 are the ends)."""
+    return -th["position"] * 0.5 * th["length_m"]
 
 
 def _nonlinear_design(ctx, th, loads):
@@ -500,9 +514,10 @@ def _void_start(ctx, fits):
     # the ringing starts where the track grid's ringing was fitted, else at the span's ~30 Hz
     ring = fits.get("track_grid_resonance")
     f, T = (ring.parameters["frequency_hz"], ring.parameters["decay_s"]) if ring else (30.0, 0.03)
-    # depth 0 is the ringing alone: the fit is never worse than no void
-    return [[0.0, -0.6, 0.6, f, T]] + [[d * peak, -0.5 * length, 0.5 * length, f, T]
-                                       for d in (0.3, 0.7) for length in (1.2, 2.5, 4.0)]
+    # depth 0 is the ringing alone: the fit is never worse than no void; a
+    # depth beyond the deepest basin is a zone the wheels never close
+    return [[0.0, 1.2, 0.0, f, T]] + [[d * peak, length, 0.0, f, T]
+                                      for d in (0.3, 0.7, 1.5) for length in (1.2, 2.5, 4.0)]
 
 
 def _stiffening_start(ctx, fits):
@@ -516,7 +531,9 @@ def _spacing_start(ctx, fits):
 
 
 def _resonance_start(ctx, fits):
-    # the track grid's band (seeds/000: 28 Hz; seeds/003: about 25 Hz) and beyond
+    # the track grid's band (seeds/000: 28 Hz; seeds/003: about 25 Hz) and beyond;
+    # the bounds stop at 15 Hz: slower is the vehicle's bogies and body, and a
+    # packet that slow only reshapes the basin
     return [[f, T] for f in (15.0, 22.0, 30.0, 40.0, 55.0, 75.0, 100.0) for T in (0.01, 0.03)]
 
 
@@ -533,12 +550,14 @@ EXTENSIONS = {
                           ((-3.0, 3.0),), _base_design),
     "foundation_damping": Model("foundation_damping", ("damping_MN_s_per_m2",),
                                 lambda ctx, fits: [[0.05], [0.3]], ((0.0, 5.0),), _damped_design),
-    # the void named is one under the sensor: its ends lie on either side, at
-    # least 0.3 m off (half a sleeper bay, the shortest unsupported rail)
-    "void_zone": Model("void_zone", ("depth_mm", "start_m", "end_m", "frequency_hz", "decay_s"),
-                       _void_start, ((0.0, 15.0), (-4.5, -0.3), (0.3, 4.5), (8.0, 200.0), (0.003, 0.2)),
+    # the void named is one under the sensor, at least two sleeper bays long
+    # (a hanging sleeper leaves the rail unsupported between its sound
+    # neighbours); shorter unsupported rail is the span between sleepers
+    "void_zone": Model("void_zone", ("depth_mm", "length_m", "position", "frequency_hz", "decay_s"),
+                       _void_start, ((0.0, 15.0), (1.1, 9.0), (-0.9, 0.9), (15.0, 200.0), (0.003, 0.2)),
                        _void_design, coefficients=("cos_mm", "sin_mm"), load_dependent=True,
-                       kinematics=False, nests=("track_grid_resonance",), defining="z_void_mm"),
+                       kinematics=False, nests=("track_grid_resonance",), defining="z_void_mm",
+                       polish=4),
     "nonlinear_foundation": Model("nonlinear_foundation", ("stiffening_ratio", "engage_mm"),
                                   _stiffening_start, ((0.0, 6.0), (0.01, 10.0)), _nonlinear_design,
                                   load_dependent=True, kinematics=False),
@@ -548,7 +567,7 @@ EXTENSIONS = {
     "discrete_supports": Model("discrete_supports", ("spacing_m", "cos", "sin"), _spacing_start,
                                ((0.45, 0.8), (-0.3, 0.3), (-0.3, 0.3)), _discrete_design),
     "track_grid_resonance": Model("track_grid_resonance", ("frequency_hz", "decay_s"),
-                                  _resonance_start, ((8.0, 200.0), (0.003, 0.2)),
+                                  _resonance_start, ((15.0, 200.0), (0.003, 0.2)),
                                   _resonance_design, coefficients=("cos_mm", "sin_mm"),
                                   kinematics=False),
 }
@@ -696,12 +715,17 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
             starts = [np.clip(np.array([L, shift] + base[2:] + list(e), float), lo, hi)
                       for L in (base[0],) + model.L_starts_m + nested_L for shift in shifts
                       for e in model.start(ctx, fits or {})]
-        x0 = starts[0]
-        if len(starts) > 1:   # a coarse grid of the extra parameters picks the start
-            x0 = min(starts, key=lambda z: float(np.sum(_evaluate(model, ctx, z, loads)[0] ** 2)))
-        res = optimize.least_squares(fun, x0[free], bounds=(lo[free], hi[free]), x_scale="jac",
-                                     diff_step=1e-4, method="trf",
-                                     max_nfev=max_nfev if k == 0 else max(max_nfev // 2, 5))
+        if len(starts) > 1:   # a coarse grid of the extra parameters picks the starts
+            cost = [float(np.sum(_evaluate(model, ctx, z, loads)[0] ** 2)) for z in starts]
+            starts = [starts[i] for i in np.argsort(cost, kind="stable")[:model.polish]]
+        best = None
+        for x0 in starts:
+            res = optimize.least_squares(fun, x0[free], bounds=(lo[free], hi[free]), x_scale="jac",
+                                         diff_step=1e-4, method="trf",
+                                         max_nfev=max_nfev if k == 0 else max(max_nfev // 2, 5))
+            if best is None or res.cost < best[1].cost:
+                best = (x0, res)
+        x0, res = best
         x = x0.copy()
         x[free] = res.x
         r, loads, coef, pred = _evaluate(model, ctx, x, loads)
@@ -821,11 +845,13 @@ def delta_bic(r_before, r_after, n_params, noise_rho):
 def is_candidate(finding, noise_mm):
     """The finding lowers the BIC by ``MIN_DELTA_BIC``, explains at least
     ``MIN_EXPLAINED_TO_NOISE`` noise levels of RMS, and its model's defining
-    parameter (``Model.defining``) is two standard errors from zero."""
+    parameter (``Model.defining``) is two standard errors from zero and, if
+    a deflection [mm], beyond the noise."""
     name = EXTENSIONS[finding.cause].defining if finding.cause in EXTENSIONS else None
+    floor = 0.0 if name is None else max(2 * finding.se[name], noise_mm if name.endswith("_mm") else 0.0)
     return (finding.delta_bic <= -MIN_DELTA_BIC
             and finding.explained_mm >= MIN_EXPLAINED_TO_NOISE * noise_mm
-            and (name is None or abs(finding.parameters[name]) > 2 * finding.se[name]))
+            and (name is None or abs(finding.parameters[name]) > floor))
 
 
 def verdict(findings, noise_mm):
@@ -961,8 +987,7 @@ def _reported(model, ext):
     out = {k: ext.parameters[k] for k in keys}
     if model.name == "void_zone":
         out["z_void_mm"] = out.pop("depth_mm")
-        out["length_m"] = out["end_m"] - out["start_m"]
-        out["centre_m"] = 0.5 * (out["end_m"] + out["start_m"])
+        out["centre_m"] = _void_centre(ext.parameters)
     out["L_m"] = ext.parameters["L_m"]
     return out
 

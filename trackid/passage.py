@@ -249,6 +249,9 @@ def _refine_peak_time(time, z, i, half):
 #: Smoothing widths tried in turn by :func:`find_passage` [s]: the lightest
 #: first; heavier ones when wheel bounce on a rough track splits the basins.
 SMOOTHING_LADDER_S = (0.0025, 0.008, 0.02)
+#: Further smoothings for matching bogie centres only [s]: they average a
+#: voided span's ringing (20-40 Hz) away and keep bogies 6 m or more apart.
+BOGIE_SMOOTHING_S = (0.05,)
 
 
 def find_passage(time, z, valid, axle_positions_m, **match_options):
@@ -285,15 +288,18 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
     pos = np.asarray(axle_positions_m, float)
     centres, group = merged_bogies(pos)
     if len(centres) < len(pos):
-        peaks = detect_axle_peaks(time, z, valid)
         # a merged peak sits up to a metre off its bogie's centre where the
         # uplift of the next vehicle's bogie pushes it
         tol = min(1.5, 0.25 * float(np.min(np.diff(centres))))
-        try:
-            centre_passage = match_axle_pattern(peaks, centres, tolerance_m=tol, **match_options)
-        except RecordError:
-            raise first from None
-        return peaks, axle_passage_from_bogies(centre_passage, pos, centres, group)
+        # a span that rings as fast as a bogie's axles follow each other needs
+        # the heavier smoothings here too
+        for smoothing in SMOOTHING_LADDER_S + BOGIE_SMOOTHING_S:
+            peaks = detect_axle_peaks(time, z, valid, smoothing_s=smoothing)
+            try:
+                centre_passage = match_axle_pattern(peaks, centres, tolerance_m=tol, **match_options)
+            except RecordError:
+                continue
+            return peaks, axle_passage_from_bogies(centre_passage, pos, centres, group)
     raise first
 
 
