@@ -26,9 +26,6 @@ CASES = [
     # seed 1 hides a ripple below the noise (verdict none); see the README table
     ("discrete_supports", 0, "spacing_m", "spacing_m", 0.03),
     ("void_zone", 1, "z_void_mm", "z_void_mm", 0.3),
-    # 3.8 mm under 1.3 m at 40 m/s: the rail spans the void and rings at 27 Hz;
-    # without the ringing in the void extension this was named track_grid_resonance
-    ("void_zone", 24, "z_void_mm", "z_void_mm", 0.3),
     ("nonlinear_foundation", 2, "stiffening_ratio", "stiffening_ratio", 0.35),
     # the frequency of the track grid under a wheel (trackid.hidden.track_grid_frequency_hz)
     ("track_grid_resonance", 2, "frequency_hz", "frequency_hz", 0.25),
@@ -127,3 +124,13 @@ def test_wheel_loads_are_held_at_their_bound():
     assert loads[1] == 2.0 and np.all(loads <= 2.0)
     free, _ = _bounded_loads(A, E, b, np.full(3, np.inf))
     assert free == pytest.approx([1.0, 3.0, 1.0]) and loads[0] != pytest.approx(1.0)
+
+
+def test_a_void_the_wheels_never_close_is_named_with_a_lower_bound():
+    # 3.8 mm under 1.3 m at 40 m/s: the rail spans the void and rings at 27 Hz
+    # (without the ringing in the void extension this was named
+    # track_grid_resonance); the wheels never reach the bottom of the gap
+    d, truth = diagnosed("void_zone", 24)
+    f = d.finding("void_zone")
+    assert d.verdict == "void_zone"
+    assert f.notes and 0.5 * truth["z_void_mm"] < f.parameters["z_void_lower_bound_mm"] < truth["z_void_mm"]

@@ -815,6 +815,7 @@ class Finding:
     n_params: int
     seconds: float
     beats: dict = field(default_factory=dict)
+    notes: tuple = ()
 
     @property
     def explained_mm(self):
@@ -827,7 +828,8 @@ class Finding:
                 "explained_rms_mm": self.explained_mm, "delta_bic": self.delta_bic,
                 "holdout_rms_before_mm": self.holdout_rms_before_mm,
                 "holdout_rms_after_mm": self.holdout_rms_after_mm,
-                "delta_bic_over_nested": self.beats, "seconds": self.seconds}
+                "delta_bic_over_nested": self.beats, "notes": list(self.notes),
+                "seconds": self.seconds}
 
 
 def delta_bic(r_before, r_after, n_params, noise_rho):
@@ -934,9 +936,14 @@ def diagnose(fit, *, causes=CAUSES, holdout=True):
         model = EXTENSIONS[cause]
         r = ctx.z_mm - ext.prediction_mm
         fits[cause] = ext
-        found[cause] = Finding(cause, _reported(model, ext), _reported_se(model, ext), base.rms_mm,
+        reported, notes = _reported(model, ext), ()
+        if cause == "void_zone" and not _gap_closed(ctx, model, ext):
+            reported["z_void_lower_bound_mm"] = float(np.max(ext.prediction_mm) - ext.parameters["offset_mm"])
+            notes = ("the wheels never close the gap in the fitted model: the depth is not identified, "
+                     "only that it exceeds the deepest deflection at the sensor, z_void_lower_bound_mm",)
+        found[cause] = Finding(cause, reported, _reported_se(model, ext), base.rms_mm,
                                ext.rms_mm, delta_bic(r_base, r, model.n_params, ctx.noise_rho),
-                               nan, nan, model.n_params, seconds)
+                               nan, nan, model.n_params, seconds, notes=notes)
 
     # nested models after the ones they contain (their starts build on them)
     for cause in sorted(causes, key=lambda c: len(EXTENSIONS[c].nests)):
@@ -980,6 +987,13 @@ def _compare_nested(ctx, outer, inner, fits, found, record):
     gain = delta_bic(ctx.z_mm - i.prediction_mm, ctx.z_mm - o.prediction_mm,
                      o.n_params - i.n_params, ctx.noise_rho)
     found[outer] = replace(found[outer], beats={**found[outer].beats, inner: gain})
+
+
+def _gap_closed(ctx, model, ext):
+    """Whether any wheel closes the void's gap in the fitted model (its gap term is not zero)."""
+    th = dict(zip(BASE_PARAMS + model.params, ext.theta))
+    gap = model.design(ctx, th, ext.loads_kN)[2]
+    return bool(np.any(gap != 0.0))
 
 
 def _reported(model, ext):
@@ -1066,7 +1080,9 @@ def format_diagnosis(d):
         lines.append(f"{f.cause:<22} {f.n_params:>2} {f.rms_after_mm:>10.4f} {f.explained_mm:>10.4f} "
                      f"{f.delta_bic:>10.1f} {f.holdout_rms_before_mm:>7.4f}->{f.holdout_rms_after_mm:<7.4f}"
                      f"  {par}")
-    lines += ["", f"verdict  {d.verdict}", f"cost     {d.seconds:.1f} s",
+    lines += ["", f"verdict  {d.verdict}"]
+    lines += [f"note     {f.cause}: {n}" for f in d.findings for n in f.notes]
+    lines += [f"cost     {d.seconds:.1f} s",
               "  rms in mm; dBIC < 0 favours the extension (AR(1) effective sample count); "
               "holdout: rms on held-out bogies before -> after"]
     return "\n".join(lines)

@@ -56,10 +56,15 @@ def run_case(cause, seed, noise):
     return out
 
 
+def is_lower_bound(case):
+    """The void's depth came out as a lower bound only (the wheels never close the gap)."""
+    return case["verdict"] == case["cause"] == "void_zone" and "z_void_lower_bound_mm" in case["found"]
+
+
 def relative_error(case):
-    """|found - truth| / |truth| of the cause's main parameter, or None."""
+    """|found - truth| / |truth| of the cause's main parameter, or None (also for a lower bound)."""
     spec = MAIN_PARAMETER.get(case["cause"])
-    if spec is None or case["verdict"] != case["cause"]:
+    if spec is None or case["verdict"] != case["cause"] or is_lower_bound(case):
         return None
     name, truth_name, scale = spec
     truth = case["truth"][truth_name]
@@ -93,6 +98,13 @@ def summarise(cases):
             hidden = "-" if cause == "clean" else str(sum(map(below_noise, sel)))
             rows.append(f"| {label} | {noise} | {len(sel)} | {ok}/{len(sel)} "
                         f"({100 * ok / len(sel):.0f} %) | {err} | {common} | {hidden} |")
+    for noise in NOISE_LEVELS:
+        bounds = [c for c in cases if c["noise"] == noise and is_lower_bound(c)]
+        if bounds:
+            held = sum(c["found"]["z_void_lower_bound_mm"] <= c["truth"]["z_void_mm"] for c in bounds)
+            rows.append(f"\nvoid_zone at {noise}: in {len(bounds)} correct verdicts the wheels never close "
+                        f"the gap in the fitted model and the depth is reported as a lower bound "
+                        f"(left out of the parameter error); the bound held in {held}.")
     cost = [c["diagnose_s"] for c in cases if "diagnose_s" in c]
     if cost:
         rows.append(f"\nDiagnosis cost per record: median {np.median(cost):.1f} s, "
