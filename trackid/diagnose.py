@@ -937,10 +937,13 @@ def diagnose(fit, *, causes=CAUSES, holdout=True):
         r = ctx.z_mm - ext.prediction_mm
         fits[cause] = ext
         reported, notes = _reported(model, ext), ()
-        if cause == "void_zone" and not _gap_closed(ctx, model, ext):
-            reported["z_void_lower_bound_mm"] = float(np.max(ext.prediction_mm) - ext.parameters["offset_mm"])
-            notes = ("the wheels never close the gap in the fitted model: the depth is not identified, "
-                     "only that it exceeds the deepest deflection at the sensor, z_void_lower_bound_mm",)
+        if cause == "void_zone":
+            closed, deepest = _void_reach(ctx, model, ext)
+            if not closed:
+                reported["z_void_lower_bound_mm"] = deepest
+                notes = ("the wheels never close the gap in the fitted model: the depth is not identified, "
+                         "only that it exceeds the deepest static deflection at the sensor, "
+                         "z_void_lower_bound_mm",)
         found[cause] = Finding(cause, reported, _reported_se(model, ext), base.rms_mm,
                                ext.rms_mm, delta_bic(r_base, r, model.n_params, ctx.noise_rho),
                                nan, nan, model.n_params, seconds, notes=notes)
@@ -989,11 +992,13 @@ def _compare_nested(ctx, outer, inner, fits, found, record):
     found[outer] = replace(found[outer], beats={**found[outer].beats, inner: gain})
 
 
-def _gap_closed(ctx, model, ext):
-    """Whether any wheel closes the void's gap in the fitted model (its gap term is not zero)."""
+def _void_reach(ctx, model, ext):
+    """Whether any wheel closes the void's gap in the fitted model (its gap term
+    is not zero), and the deepest static deflection at the sensor there [mm]
+    (the loads' lines and the gap term; without the offset and the ringing)."""
     th = dict(zip(BASE_PARAMS + model.params, ext.theta))
-    gap = model.design(ctx, th, ext.loads_kN)[2]
-    return bool(np.any(gap != 0.0))
+    A, _, gap = model.design(ctx, th, ext.loads_kN)
+    return bool(np.any(gap != 0.0)), float(np.max(A @ ext.loads_kN + gap))
 
 
 def _reported(model, ext):

@@ -101,10 +101,12 @@ def summarise(cases):
     for noise in NOISE_LEVELS:
         bounds = [c for c in cases if c["noise"] == noise and is_lower_bound(c)]
         if bounds:
-            held = sum(c["found"]["z_void_lower_bound_mm"] <= c["truth"]["z_void_mm"] for c in bounds)
+            excess = np.array([c["found"]["z_void_lower_bound_mm"] - c["truth"]["z_void_mm"] for c in bounds])
             rows.append(f"\nvoid_zone at {noise}: in {len(bounds)} correct verdicts the wheels never close "
                         f"the gap in the fitted model and the depth is reported as a lower bound "
-                        f"(left out of the parameter error); the bound held in {held}.")
+                        f"(left out of the parameter error); the bound held in {np.sum(excess <= 0)}"
+                        + (f", the others exceed the depth by {excess.max():.2f} mm at most"
+                           if excess.max() > 0 else "") + ".")
     cost = [c["diagnose_s"] for c in cases if "diagnose_s" in c]
     if cost:
         rows.append(f"\nDiagnosis cost per record: median {np.median(cost):.1f} s, "
