@@ -12,7 +12,8 @@ linear in the wheel loads F_i and a few coefficients c, nonlinear in a handful
 of shape parameters theta. It is fitted by variable projection: for each theta
 the loads and coefficients follow by linear least squares, and
 ``scipy.optimize.least_squares`` searches theta only. One extension costs
-a fraction of a second, a diagnosis a few seconds.
+a fraction of a second (the void, refined from four starts, a few seconds),
+a diagnosis seconds.
 
 The base model is Eq. (10) with one L for the passage, a constant offset
 (Eq. 10's z_void) and a train at constant speed, fitted on the samples within
