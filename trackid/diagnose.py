@@ -683,6 +683,7 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
     ExtensionFit
     """
     s = ctx.start
+    fits = fits or {}
     if theta0 is not None:
         base = list(theta0[:3])
     elif base_theta is not None:
@@ -700,7 +701,7 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
     shifts = [base[1]] + ([base[1] - hop, base[1] + hop] if base_theta is None and theta0 is None else [])
     loads = s["loads_kN"]
     # the L of the models this one contains, so that it starts where they ended
-    nested_L = tuple(fits[c].parameters["L_m"] for c in model.nests if c in (fits or {}))
+    nested_L = tuple(fits[c].parameters["L_m"] for c in model.nests if c in fits)
     x = None
     # a load-dependent design is refitted once with the loads of the first pass
     for k in range(2 if model.load_dependent else 1):
@@ -715,7 +716,7 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
         else:
             starts = [np.clip(np.array([L, shift] + base[2:] + list(e), float), lo, hi)
                       for L in (base[0],) + model.L_starts_m + nested_L for shift in shifts
-                      for e in model.start(ctx, fits or {})]
+                      for e in model.start(ctx, fits)]
         if len(starts) > 1:   # a coarse grid of the extra parameters picks the starts
             cost = [float(np.sum(_evaluate(model, ctx, z, loads)[0] ** 2)) for z in starts]
             starts = [starts[i] for i in np.argsort(cost, kind="stable")[:model.polish]]
@@ -850,7 +851,7 @@ def is_candidate(finding, noise_mm):
     ``MIN_EXPLAINED_TO_NOISE`` noise levels of RMS, and its model's defining
     parameter (``Model.defining``) is two standard errors from zero and, if
     a deflection [mm], beyond the noise."""
-    name = EXTENSIONS[finding.cause].defining if finding.cause in EXTENSIONS else None
+    name = EXTENSIONS[finding.cause].defining
     floor = 0.0 if name is None else max(2 * finding.se[name], noise_mm if name.endswith("_mm") else 0.0)
     return (finding.delta_bic <= -MIN_DELTA_BIC
             and finding.explained_mm >= MIN_EXPLAINED_TO_NOISE * noise_mm
@@ -937,14 +938,7 @@ def diagnose(fit, *, causes=CAUSES, holdout=True):
         model = EXTENSIONS[cause]
         r = ctx.z_mm - ext.prediction_mm
         fits[cause] = ext
-        reported, notes = _reported(model, ext), ()
-        if cause == "void_zone":
-            closed, deepest = _void_reach(ctx, model, ext)
-            if not closed:
-                reported["z_void_lower_bound_mm"] = deepest
-                notes = ("the wheels never close the gap in the fitted model: the depth is not identified, "
-                         "only that it exceeds the deepest static deflection at the sensor, "
-                         "z_void_lower_bound_mm",)
+        reported, notes = _reported(ctx, model, ext)
         found[cause] = Finding(cause, reported, _reported_se(model, ext), base.rms_mm,
                                ext.rms_mm, delta_bic(r_base, r, model.n_params, ctx.noise_rho),
                                nan, nan, model.n_params, seconds, notes=notes)
@@ -1002,14 +996,21 @@ def _void_reach(ctx, model, ext):
     return bool(np.any(gap != 0.0)), float(np.max(A @ ext.loads_kN + gap))
 
 
-def _reported(model, ext):
+def _reported(ctx, model, ext):
+    """The finding's parameters (a void's depth as ``z_void_mm``, its centre) and notes."""
     keys = model.params + model.coefficients
-    out = {k: ext.parameters[k] for k in keys}
+    out, notes = {k: ext.parameters[k] for k in keys}, ()
     if model.name == "void_zone":
         out["z_void_mm"] = out.pop("depth_mm")
         out["centre_m"] = _void_centre(ext.parameters)
+        closed, deepest = _void_reach(ctx, model, ext)
+        if not closed:
+            out["z_void_lower_bound_mm"] = deepest
+            notes = ("the wheels never close the gap in the fitted model: the depth is not identified, "
+                     "only that it exceeds the deepest static deflection at the sensor, "
+                     "z_void_lower_bound_mm",)
     out["L_m"] = ext.parameters["L_m"]
-    return out
+    return out, notes
 
 
 def _reported_se(model, ext):

@@ -276,9 +276,9 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
     peaks : AxlePeaks
     passage : Passage
     """
-    first = None
+    first, detected = None, {}
     for smoothing in SMOOTHING_LADDER_S:
-        peaks = detect_axle_peaks(time, z, valid, smoothing_s=smoothing)
+        peaks = detected[smoothing] = detect_axle_peaks(time, z, valid, smoothing_s=smoothing)
         try:
             return peaks, match_axle_pattern(peaks, axle_positions_m, **match_options)
         except RecordError as exc:
@@ -294,7 +294,9 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
         # a span that rings as fast as a bogie's axles follow each other needs
         # the heavier smoothings here too
         for smoothing in SMOOTHING_LADDER_S + BOGIE_SMOOTHING_S:
-            peaks = detect_axle_peaks(time, z, valid, smoothing_s=smoothing)
+            peaks = detected.get(smoothing)
+            if peaks is None:
+                peaks = detect_axle_peaks(time, z, valid, smoothing_s=smoothing)
             try:
                 centre_passage = match_axle_pattern(peaks, centres, tolerance_m=tol, **match_options)
             except RecordError:
