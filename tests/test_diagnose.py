@@ -134,3 +134,30 @@ def test_a_void_the_wheels_never_close_is_named_with_a_lower_bound():
     f = d.finding("void_zone")
     assert d.verdict == "void_zone"
     assert f.notes and 0.5 * truth["z_void_mm"] < f.parameters["z_void_lower_bound_mm"] < truth["z_void_mm"]
+
+
+def test_a_ringing_at_the_sleeper_passing_frequency_is_named_discrete_supports():
+    # 30 m/s over sleepers 0.6 m apart pass at 50 Hz: a ringing there is the same signal
+    sleepers = _finding("discrete_supports", -800.0, 0.5, parameters={"spacing_m": 0.6, "speed_m_s": 30.0})
+    ring = _finding("track_grid_resonance", -805.0, 0.5005, parameters={"frequency_hz": 51.0})
+    assert verdict([sleepers, ring], 0.01) == "discrete_supports"
+    # a BIC clearly lower, but less than 0.4 noise levels explained beyond the sleepers
+    assert verdict([sleepers, replace(ring, delta_bic=-900.0)], 0.1) == "discrete_supports"
+    # off the sleeper-passing frequency, or explaining clearly more, it is the track grid
+    assert verdict([sleepers, replace(ring, parameters={"frequency_hz": 40.0})], 0.01) \
+        == "track_grid_resonance"
+    assert verdict([sleepers, replace(ring, delta_bic=-900.0)], 0.01) == "track_grid_resonance"
+    # a spacing on the bound of its range is no sleeper spacing found
+    assert verdict([replace(sleepers, parameters={"spacing_m": 0.8, "speed_m_s": 40.8}), ring],
+                   0.01) == "track_grid_resonance"
+
+
+def test_a_sleeper_ripple_that_a_ringing_fits_as_well_is_named_discrete_supports():
+    # 31 m/s over sleepers 0.636 m apart: the track-grid ringing fits the
+    # ripple at 50 Hz a little better than the modulated basin (this record
+    # was named track_grid_resonance before the sleeper-passing rule)
+    d, truth = diagnosed("discrete_supports", 4)
+    ring, sleepers = d.finding("track_grid_resonance"), d.finding("discrete_supports")
+    assert ring.explained_mm > sleepers.explained_mm
+    assert d.verdict == "discrete_supports"
+    assert sleepers.parameters["spacing_m"] == pytest.approx(truth["spacing_m"], rel=0.05)

@@ -84,6 +84,10 @@ MIN_EXPLAINED_TO_NOISE = 0.4
 #: nonlinear_foundation extension models [m]: loads farther off hardly bend the
 #: rail at the sensor.
 STIFFENING_ZONE_M = 2.5
+#: A ringing within this fraction of the sleeper-passing frequency v/a of the
+#: discrete-support fit is that modulation (DESIGN.md section 4: the track
+#: grid's band is independent of v/a).
+SLEEPER_PASSING_TOLERANCE = 0.05
 #: The named causes of DESIGN.md section 4, in its order.
 CAUSES = ("foundation_damping", "void_zone", "discrete_supports", "track_grid_resonance",
           "nonlinear_foundation", "sensor_base_motion", "speed_change", "baseline_drift")
@@ -489,10 +493,15 @@ def _base_motion_design(ctx, th, loads):
 
 
 def _discrete_design(ctx, th, loads):
+    # the basin modulated by (1 + cos c + sin s) at the wheel's place among the
+    # sleepers; c and s enter linearly with the loads of the previous pass, so
+    # that each spacing of the start grid is judged with its best modulation
     rel = ctx.relative_m(th["shift_s"], th["speed_m_s"])
     phase = 2 * np.pi * rel / th["spacing_m"]
-    mod = 1.0 + th["cos"] * np.cos(phase) + th["sin"] * np.sin(phase)
-    return elastic_columns(rel, th["L_m"], ctx.ei) * mod, _offset(ctx), None
+    basin = elastic_columns(rel, th["L_m"], ctx.ei)
+    loaded = basin * np.where(ctx.active, loads, 0.0)[None, :]
+    ripple = np.column_stack([(loaded * np.cos(phase)).sum(axis=1), (loaded * np.sin(phase)).sum(axis=1)])
+    return basin, np.hstack([_offset(ctx), ripple]), None
 
 
 def _resonance_design(ctx, th, loads):
@@ -528,7 +537,9 @@ def _stiffening_start(ctx, fits):
 
 
 def _spacing_start(ctx, fits):
-    return [[a, 0.0, 0.0] for a in (0.55, 0.6, 0.65, 0.72)]
+    # the ripple's phase drifts by half a period over the basin for a 0.03 m
+    # change of a: a grid of 0.01 m steps
+    return [[a] for a in np.arange(0.45, 0.8001, 0.01)]
 
 
 def _resonance_start(ctx, fits):
@@ -565,8 +576,9 @@ EXTENSIONS = {
     "sensor_base_motion": Model("sensor_base_motion", ("ground_mm_per_100kN", "distance_m"),
                                 lambda ctx, fits: [[0.02, 1.5], [0.02, 3.0]], ((0.0, 1.0), (0.5, 8.0)),
                                 _base_motion_design),
-    "discrete_supports": Model("discrete_supports", ("spacing_m", "cos", "sin"), _spacing_start,
-                               ((0.45, 0.8), (-0.3, 0.3), (-0.3, 0.3)), _discrete_design),
+    "discrete_supports": Model("discrete_supports", ("spacing_m",), _spacing_start, ((0.45, 0.8),),
+                               _discrete_design, coefficients=("cos", "sin"), load_dependent=True,
+                               polish=3),
     "track_grid_resonance": Model("track_grid_resonance", ("frequency_hz", "decay_s"),
                                   _resonance_start, ((15.0, 200.0), (0.003, 0.2)),
                                   _resonance_design, coefficients=("cos_mm", "sin_mm"),
@@ -858,6 +870,26 @@ def is_candidate(finding, noise_mm):
             and (name is None or abs(finding.parameters[name]) > floor))
 
 
+def at_sleeper_passing(ringing, discrete):
+    """The ringing's frequency is the sleeper-passing frequency v/a of the
+    discrete-support finding (within ``SLEEPER_PASSING_TOLERANCE``), at a
+    spacing inside its range (one on a bound is no sleeper spacing found)."""
+    a = discrete.parameters["spacing_m"]
+    lo, hi = EXTENSIONS["discrete_supports"].bounds[0]
+    passing_hz = discrete.parameters["speed_m_s"] / a
+    return (lo < a < hi
+            and abs(ringing.parameters["frequency_hz"] / passing_hz - 1.0) <= SLEEPER_PASSING_TOLERANCE)
+
+
+def beats_clearly(finding, other, noise_mm):
+    """``finding`` explains beyond ``other`` as a candidate explains beyond the
+    base model: ``MIN_EXPLAINED_TO_NOISE`` noise levels of RMS and a BIC lower
+    by ``MIN_DELTA_BIC`` (both findings' BIC are relative to the same base)."""
+    beyond = np.sqrt(max(other.rms_after_mm ** 2 - finding.rms_after_mm ** 2, 0.0))
+    return (beyond >= MIN_EXPLAINED_TO_NOISE * noise_mm
+            and finding.delta_bic - other.delta_bic <= -MIN_DELTA_BIC)
+
+
 def verdict(findings, noise_mm):
     """The cause whose extension wins clearly, or ``"none"``.
 
@@ -865,18 +897,28 @@ def verdict(findings, noise_mm):
     does not make the held-out axles worse; the verdict is the qualifying
     finding that explains most, unless its model contains a qualifying one
     (``Model.nests``) whose BIC it does not beat by ``MIN_DELTA_BIC``
-    (``Finding.beats``): then the contained, simpler one.
+    (``Finding.beats``): then the contained, simpler one. A track-grid
+    ringing at the sleeper-passing frequency (:func:`at_sleeper_passing`) is
+    named ``discrete_supports`` unless it beats that finding clearly
+    (:func:`beats_clearly`).
     """
     ok = {f.cause: f for f in findings if is_candidate(f, noise_mm)
           and not f.holdout_rms_after_mm > f.holdout_rms_before_mm}
     if not ok:
         return "none"
     best = max(ok.values(), key=lambda f: f.explained_mm)
+    name = best.cause
     # a model that contains a qualifying one must beat it, not only match it
     for inner in EXTENSIONS[best.cause].nests:
         if inner in ok and best.beats.get(inner, 0.0) > -MIN_DELTA_BIC:
-            return inner
-    return best.cause
+            name = inner
+    # a ringing at the sleeper-passing frequency is the sleepers' modulation
+    # unless it explains clearly more: at one constant speed the two are one signal
+    discrete = ok.get("discrete_supports")
+    if name == "track_grid_resonance" and discrete is not None \
+            and at_sleeper_passing(ok[name], discrete) and not beats_clearly(ok[name], discrete, noise_mm):
+        name = "discrete_supports"
+    return name
 
 
 @dataclass(frozen=True)
@@ -1009,7 +1051,7 @@ def _reported(ctx, model, ext):
             notes = ("the wheels never close the gap in the fitted model: the depth is not identified, "
                      "only that it exceeds the deepest static deflection at the sensor, "
                      "z_void_lower_bound_mm",)
-    out["L_m"] = ext.parameters["L_m"]
+    out["L_m"], out["speed_m_s"] = ext.parameters["L_m"], ext.parameters["speed_m_s"]
     return out, notes
 
 
