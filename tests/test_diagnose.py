@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from trackid import diagnose_cli
+from trackid.cli import format_fit
 from trackid.diagnose import Finding, _bounded_loads, diagnose, is_candidate, verdict
 from trackid.hidden import hidden_cause_record
 from trackid.identify import fit_record
@@ -134,6 +135,21 @@ def test_a_void_the_wheels_never_close_is_named_with_a_lower_bound():
     f = d.finding("void_zone")
     assert d.verdict == "void_zone"
     assert f.notes and 0.5 * truth["z_void_mm"] < f.parameters["z_void_lower_bound_mm"] < truth["z_void_mm"]
+
+
+def test_a_void_whose_ringing_hides_the_axles_is_named_and_its_depth_found():
+    # 3.1 mm under 3.1 m: the rail rings at +-1.5 mm, no peak pattern matches
+    # and the passage comes from the train's template (refused before)
+    record, train, truth = hidden_cause_record("void_zone", seed=38)
+    fit = fit_record(record, train)
+    assert fit.passage.matched_as == "template"
+    assert "no peak pattern matched" in format_fit(fit)
+    match = fit.to_dict()["pattern_match"]
+    assert match["matched_as"] == "template" and match["timing_rms_m"] is None
+    json.dumps(match, allow_nan=False)
+    d = diagnose(fit, holdout=False)
+    assert d.verdict == "void_zone"
+    assert d.finding("void_zone").parameters["z_void_mm"] == pytest.approx(truth["z_void_mm"], rel=0.1)
 
 
 def test_a_ringing_at_the_sleeper_passing_frequency_is_named_discrete_supports():

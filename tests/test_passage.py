@@ -96,3 +96,50 @@ def test_a_ringing_voided_span_does_not_hide_the_train():
     record, train, truth = hidden_cause_record("void_zone", seed=32)
     fit = fit_record(record, train)
     assert fit.passage.speed_m_s == pytest.approx(truth["speed_m_s"], rel=0.01)
+
+
+def test_a_rail_ringing_as_strongly_as_the_wheels_press_it_is_matched_by_template():
+    # a 3 mm void over 3 m (development seed 38): the rail over it rings at
+    # +-1.5 mm and 18 Hz between the bogies and after the train, so that no
+    # peak pattern matches at any smoothing; the train's elastic lines do
+    from trackid.hidden import hidden_cause_record
+
+    record, train, truth = hidden_cause_record("void_zone", seed=38)
+    t, z = record.time, record.channels["deflection"]
+    with pytest.raises(RecordError):
+        _match(record, train)
+    _, p = P.find_passage(t, z, None, train.axle_positions_m, record_span_s=(t[0], t[-1]))
+    assert p.matched_as == "template" and p.n_matched == 0 and p.direction == "forward"
+    assert p.speed_m_s == pytest.approx(truth["speed_m_s"], rel=0.015)
+
+
+@pytest.mark.parametrize("given, record_of, words", [
+    # the template covers 20 of the freight train's 24 axles: a wagon is left out
+    ("Re460_EWIV", "Sgns_freight", "unexplained"),
+    ("RBDe560", "Sgns_freight", "explain at best"),
+])
+def test_the_template_refuses_a_wrong_train(catalogue, given, record_of, words):
+    rec = synth.elastic_line_record(catalogue[record_of], speed_m_s=30.0, L_m=0.7, seed=2)
+    t, z = rec.time, rec.channels["deflection"]
+    assert P.match_train_template(t, z, None, catalogue[record_of].axle_positions_m,
+                                  record_span_s=(t[0], t[-1])).speed_m_s == pytest.approx(30.0, rel=0.01)
+    with pytest.raises(RecordError, match=words):
+        P.match_train_template(t, z, None, catalogue[given].axle_positions_m,
+                               record_span_s=(t[0], t[-1]), source="survey/x.csv")
+    with pytest.raises(RecordError, match="survey/x.csv"):
+        P.find_passage(t, z, None, catalogue[given].axle_positions_m, record_span_s=(t[0], t[-1]),
+                       source="survey/x.csv")
+
+
+def test_a_channel_matched_by_template_does_not_time_the_joint_passage(catalogue):
+    train = catalogue["RBDe560"]
+    rec = _two_sensor_record(train)
+    span = (rec.time[0], rec.time[-1])
+    per = {"ref": _match(rec, train, "ref"),
+           "void": P.match_train_template(rec.time, rec.channels["void"], None,
+                                          train.axle_positions_m, record_span_s=span)}
+    joint, consistency, untimed = P.combine_passages(per, rec.sensor_x_m)
+    assert untimed == ["void"] and np.isnan(consistency["void"])
+    assert joint.t_ref_s == pytest.approx(per["ref"].t_ref_s + 9.0 / 34.0, abs=0.01)
+    with pytest.raises(RecordError, match="all matched by template"):
+        P.combine_passages({"void": per["void"]}, rec.sensor_x_m)

@@ -43,10 +43,12 @@ def format_fit(result):
              + (" (direction ambiguous: symmetric train)" if p.ambiguous_direction else ""),
              f"speed    {p.speed_m_s:.2f} m/s ({p.speed_m_s * 3.6:.1f} km/h, {p.speed_source}), "
              f"acceleration {p.acceleration_m_s2:+.3f} m/s2",
-             f"pattern  {p.n_matched}/{len(p.axle_order)} axles matched to peaks, "
-             f"timing rms {p.timing_rms_m * 1e3:.1f} mm"
-             + ("; bogie peaks had merged: matched the bogie centres" if p.matched_as == "bogies"
-                else ""),
+             ("pattern  no peak pattern matched: the train's elastic lines were correlated "
+              "with the record (template)" if p.matched_as == "template" else
+              f"pattern  {p.n_matched}/{len(p.axle_order)} axles matched to peaks, "
+              f"timing rms {p.timing_rms_m * 1e3:.1f} mm"
+              + ("; bogie peaks had merged: matched the bogie centres" if p.matched_as == "bogies"
+                 else "")),
              "", f"{'axle':>4} {'vehicle':>7} {'time [s]':>9} {'wheel load [kN]':>16} "
              f"{'se [kN]':>8} {'axle load* [kN]':>16}"]
     for a in result.axles:

@@ -625,7 +625,8 @@ class FitResult:
             "direction": p.direction,
             "speed_source": p.speed_source,
             "pattern_match": {"axles_matched": p.n_matched, "axles": len(p.axle_order),
-                              "timing_rms_m": p.timing_rms_m,
+                              # none for a template match: no peak is timed
+                              "timing_rms_m": p.timing_rms_m if np.isfinite(p.timing_rms_m) else None,
                               "direction_ambiguous": bool(p.ambiguous_direction),
                               "matched_as": p.matched_as},
             "axles": [{"index": x.index, "vehicle": x.vehicle, "time_s": x.time_s,
@@ -636,7 +637,7 @@ class FitResult:
             "groups": [group(g) for g in self.groups],
             "summary": group(self.summary),
             **({"channels": [{"name": c.name, "sensor_x_m": c.sensor_x_m,
-                              "axle_timing_rms_m": c.consistency_m,
+                              "axle_timing_rms_m": c.consistency_m if np.isfinite(c.consistency_m) else None,
                               "zero_offset_mm": c.zero_offset_m * 1e3,
                               "groups": [group(g) for g in c.groups],
                               "summary": group(c.summary)} for c in self.channels]}
@@ -864,8 +865,10 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
         x = {c: float(record.sensor_x_m.get(c, np.nan)) for c in names}
         passage, consistency, untimed = combine_passages(passages, record.sensor_x_m,
                                                          source=record.source, basin_depth_m=depth)
-        notes += [f"{c}: its peaks may not time the axles (pattern timing "
-                  f"{passages[c].timing_rms_m:.2f} m RMS at {passages[c].speed_m_s:.1f} m/s, basins "
+        notes += [f"{c}: its peaks may not time the axles ("
+                  + ("no peak pattern, matched by template" if passages[c].matched_as == "template"
+                     else f"pattern timing {passages[c].timing_rms_m:.2f} m RMS")
+                  + f" at {passages[c].speed_m_s:.1f} m/s, basins "
                   f"{depth[c] * 1e3:.2f} mm deep): left out of the joint passage, its position "
                   f"checked only to {DEEP_CHANNEL_CONSISTENCY_M:g} m (not at all when its peaks do "
                   "not form the train's pattern)" for c in untimed]
