@@ -121,8 +121,11 @@ def test_a_rail_ringing_as_strongly_as_the_wheels_press_it_is_matched_by_templat
 def test_the_template_refuses_a_wrong_train(catalogue, given, record_of, words):
     rec = synth.elastic_line_record(catalogue[record_of], speed_m_s=30.0, L_m=0.7, seed=2)
     t, z = rec.time, rec.channels["deflection"]
-    assert P.match_train_template(t, z, None, catalogue[record_of].axle_positions_m,
-                                  record_span_s=(t[0], t[-1])).speed_m_s == pytest.approx(30.0, rel=0.01)
+    right = P.match_train_template(t, z, None, catalogue[record_of].axle_positions_m,
+                                   record_span_s=(t[0], t[-1]))
+    assert right.speed_m_s == pytest.approx(30.0, rel=0.01)
+    # the freight train is symmetric: reported as listed, like the peak match does
+    assert right.ambiguous_direction and right.direction == "forward"
     with pytest.raises(RecordError, match=words):
         P.match_train_template(t, z, None, catalogue[given].axle_positions_m,
                                record_span_s=(t[0], t[-1]), source="survey/x.csv")

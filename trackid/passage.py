@@ -410,6 +410,9 @@ def match_train_template(time, z, valid, axle_positions_m, *, record_span_s, spe
         raise RecordError(f"{source}: {train_name} at {SPEED_RANGE_M_S[1]:g} m/s or slower does "
                           f"not fit within the record ({span_s:.3f} s)")
     fits.sort(key=lambda f: -f[0])
+    ambiguous = len(fits) == 2 and fits[1][0] >= (1 - 1e-6) * fits[0][0]
+    if ambiguous:   # a symmetric train: report it as listed in the catalogue
+        fits.sort(key=lambda f: f[1] != "forward")
     score, way, order, offsets, v, t_ref = fits[0]
     explained = score / max(float(zf @ zf), 1e-300)
     if explained < MIN_TEMPLATE_EXPLAINED:
@@ -417,7 +420,6 @@ def match_train_template(time, z, valid, axle_positions_m, *, record_span_s, spe
             f"{source}: record does not match the train: no axle pattern in its peaks, and the "
             f"elastic lines of {train_name} explain at best {explained:.0%} of the record "
             f"({way}, {v:.2f} m/s); expected at least {MIN_TEMPLATE_EXPLAINED:.0%}")
-    ambiguous = len(fits) == 2 and fits[1][0] >= (1 - 1e-6) * score
     passage = Passage(way, order, offsets, t_ref, float(v), 0.0, np.full(len(pos), np.nan),
                       float("nan"), "given" if speed_m_s is not None else "pattern",
                       ambiguous, "template")
