@@ -146,3 +146,10 @@ def test_a_channel_matched_by_template_does_not_time_the_joint_passage(catalogue
     assert joint.t_ref_s == pytest.approx(per["ref"].t_ref_s + 9.0 / 34.0, abs=0.01)
     with pytest.raises(RecordError, match="all matched by template"):
         P.combine_passages({"void": per["void"]}, rec.sensor_x_m)
+
+
+def test_a_record_without_usable_samples_is_refused_not_crashed():
+    t = np.arange(0.0, 2.0, 1 / 2400)
+    with pytest.raises(RecordError, match="x.csv: no axle found"):
+        P.find_passage(t, np.full(t.size, np.nan), None, np.array([0.0, 2.5, 20.0, 22.5]),
+                       record_span_s=(0.0, 2.0), source="x.csv")

@@ -213,15 +213,13 @@ def detect_axle_peaks(time, z, valid=None, *, smoothing_s=0.0025, min_relative_p
     -------
     AxlePeaks
     """
-    z = np.asarray(z, dtype=float)
-    ok = np.isfinite(z) if valid is None else (np.asarray(valid) & np.isfinite(z))
-    if ok.sum() < 10:
+    zf = _bridged(time, z, valid)
+    if zf is None:
         return AxlePeaks(np.array([]), np.array([]), np.array([]), 0.0)
-    zf = np.interp(time, time[ok], z[ok])
     sigma = noise_level(zf)
     dt = float(np.median(np.diff(time)))
     width = max(1, int(round(smoothing_s / dt)))
-    zs = np.convolve(zf, np.ones(2 * width + 1) / (2 * width + 1), mode="same")
+    zs = _moving_average(zf, width)
     idx, props = signal.find_peaks(zs, prominence=max(min_snr * sigma, 1e-9))
     if idx.size == 0:
         return AxlePeaks(np.array([]), np.array([]), np.array([]), sigma)
@@ -238,6 +236,19 @@ def detect_axle_peaks(time, z, valid=None, *, smoothing_s=0.0025, min_relative_p
     idx, prom = idx[keep], prom[keep]
     times = np.array([_refine_peak_time(time, zf, i, max(3, 2 * width)) for i in idx])
     return AxlePeaks(times, zf[idx], prom, sigma)
+
+
+def _bridged(time, z, valid):
+    """The record with unusable samples bridged by interpolation, or None when
+    fewer than 10 samples are usable."""
+    z = np.asarray(z, dtype=float)
+    ok = np.isfinite(z) if valid is None else (np.asarray(valid) & np.isfinite(z))
+    return np.interp(time, time[ok], z[ok]) if ok.sum() >= 10 else None
+
+
+def _moving_average(z, half_width):
+    """Centred moving average over 2 half_width + 1 samples."""
+    return np.convolve(z, np.ones(2 * half_width + 1) / (2 * half_width + 1), mode="same")
 
 
 def _refine_peak_time(time, z, i, half):
@@ -371,8 +382,10 @@ def match_train_template(time, z, valid, axle_positions_m, *, record_span_s, spe
         outside the matched axles.
     """
     pos = np.asarray(axle_positions_m, float)
-    ok = np.isfinite(z) if valid is None else (np.asarray(valid) & np.isfinite(z))
-    zf = np.interp(time, time[ok], z[ok])
+    zf = _bridged(time, z, valid)
+    if zf is None:
+        raise RecordError(f"{source}: fewer than 10 usable samples; expected a record of "
+                          f"{train_name} passing")
     zf = zf - np.median(zf[:max(10, len(zf) // 20)])
     dt = float(np.median(np.diff(time)))
     margin = 3.0 * TEMPLATE_L_M
@@ -424,14 +437,9 @@ def match_train_template(time, z, valid, axle_positions_m, *, record_span_s, spe
                       float("nan"), "given" if speed_m_s is not None else "pattern",
                       ambiguous, "template")
     times = passage.axle_times()
-    if times.min() < record_span_s[0] or times.max() > record_span_s[1]:
-        raise RecordError(
-            f"{source}: the train is not entirely in the record: axles would pass at "
-            f"{times.min():.3f}..{times.max():.3f} s, the record spans "
-            f"{record_span_s[0]:.3f}..{record_span_s[1]:.3f} s (template match)")
+    _check_within_record(times, record_span_s, source, "template match")
     half = BOGIE_SMOOTHING_S[0]
-    w = max(1, int(round(half / dt)))
-    zs = np.convolve(zf, np.ones(2 * w + 1) / (2 * w + 1), mode="same")
+    zs = _moving_average(zf, max(1, int(round(half / dt))))
     reach = UNEXPLAINED_DISTANCE_M / v + half
     outside = (time < times.min() - reach) | (time > times.max() + reach)
     outside &= (time > time[0] + half) & (time < time[-1] - half)
@@ -680,6 +688,15 @@ def _refit_kinematics(matched, offsets, t0, v, a, speed):
     return float(t0 + r), float(c1 + 2 * c2 * r), float(2 * c2)
 
 
+def _check_within_record(times, span, source, what):
+    """Refuse a passage whose axles would pass outside the record's span [s]."""
+    if times.min() < span[0] or times.max() > span[1]:
+        raise RecordError(
+            f"{source}: the train is not entirely in the record: axles would pass at "
+            f"{times.min():.3f}..{times.max():.3f} s, the record spans "
+            f"{span[0]:.3f}..{span[1]:.3f} s ({what})")
+
+
 def _check_match(passage, peaks, n, span, source, train_name):
     times = passage.axle_times()
     found = ", ".join(f"{t:.3f}" for t in peaks.time_s[:12])
@@ -688,11 +705,7 @@ def _check_match(passage, peaks, n, span, source, train_name):
     what = (f"detected {len(peaks.time_s)} axle peaks (t = {found} s); {train_name} has "
             f"{n} axles; best match: {passage.direction}, "
             f"{passage.speed_m_s:.2f} m/s, {passage.n_matched}/{n} axles matched")
-    if times.min() < span[0] or times.max() > span[1]:
-        raise RecordError(
-            f"{source}: the train is not entirely in the record: axles would pass at "
-            f"{times.min():.3f}..{times.max():.3f} s, the record spans "
-            f"{span[0]:.3f}..{span[1]:.3f} s ({what})")
+    _check_within_record(times, span, source, what)
     if passage.n_matched < max(2, int(np.ceil(0.75 * n))):
         raise RecordError(f"{source}: record does not match the train: {what}; "
                           f"expected at least {max(2, int(np.ceil(0.75 * n)))} matched")
@@ -890,6 +903,7 @@ def combine_passages(passages, sensor_x_m, *, source="<record>", basin_depth_m=N
 
 def _times_axles(p, anchor):
     """Whether a channel's matched peaks time the axle passes: a clean match
-    (timing RMS within :data:`TIMED_RMS_M`) at the anchor channel's speed (5 %)."""
-    return (p.timing_rms_m <= TIMED_RMS_M
+    (timing RMS within :data:`TIMED_RMS_M`) at the anchor channel's speed (5 %);
+    a channel matched by template has no peak to time them."""
+    return (p.n_matched > 0 and p.timing_rms_m <= TIMED_RMS_M
             and abs(p.speed_m_s / anchor.speed_m_s - 1) <= 0.05)
