@@ -9,10 +9,10 @@ peak pattern matches (a rail that rings over a long void as strongly as the
 wheels press it), the train's elastic lines are correlated with the record
 instead. Positions are measured along the direction of travel.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy import signal
+from scipy import optimize, signal
 
 from .elastic import shape_function
 from .record import RecordError
@@ -318,7 +318,10 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
                 centre_passage = match_axle_pattern(peaks, centres, tolerance_m=tol, **match_options)
             except RecordError:
                 continue
-            return peaks, axle_passage_from_bogies(centre_passage, pos, centres, group)
+            # a merged peak lies at the taller of its two axles rather than at
+            # the centre: the train's elastic lines time the axles better
+            passage = axle_passage_from_bogies(centre_passage, pos, centres, group)
+            return peaks, refine_by_template(time, z, valid, passage, max_shift_m=tol)
     # a rail that rings as strongly as the wheels press it (a long void) leaves
     # no peak pattern at all: the train's whole deflection pattern still fits
     try:
@@ -452,6 +455,61 @@ def match_train_template(time, z, valid, axle_positions_m, *, record_span_s, spe
             f"{times.min():.3f}..{times.max():.3f} s) leave a deflection of {share:.0%} of the "
             f"train's at t = {at:.3f} s unexplained; expected at most {MAX_TEMPLATE_OUTSIDE:.0%}")
     return passage
+
+
+#: Least share of the variance near the train that the refined elastic lines
+#: must explain for :func:`refine_by_template` to keep them [-]: 0.98-0.99 on
+#: clean and damped freight records whose bogies merged, 0.56-0.81 over a
+#: ringing void, where the lines are no model of the record.
+MIN_REFINE_EXPLAINED = 0.9
+
+
+def refine_by_template(time, z, valid, passage, *, max_shift_m):
+    """The passage whose kinematics best fit the train's elastic lines to the record.
+
+    t_ref, v and a are refined by least squares on the samples within
+    3 L of an axle, the record modelled as a zero line plus one Eq. (9) shape
+    function (L = ``TEMPLATE_L_M``) per axle, each with its own best scale
+    (linear, solved at every step).
+
+    Parameters
+    ----------
+    time, z, valid : numpy.ndarray
+        As for :func:`detect_axle_peaks`.
+    passage : Passage
+        The start: axles placed from their bogies' merged peaks.
+    max_shift_m : float
+        The refined passage is kept only when no axle moves farther than this
+        (the start's own tolerance) [m] and the lines explain at least
+        :data:`MIN_REFINE_EXPLAINED` of the variance; else the start is returned.
+
+    Returns
+    -------
+    Passage
+    """
+    zf = _bridged(time, z, valid)
+    times = passage.axle_times()
+    v0 = passage.speed_m_s
+    near = (time > times.min() - 3 * TEMPLATE_L_M / v0) & (time < times.max() + 3 * TEMPLATE_L_M / v0)
+    step = max(1, int(near.sum() // 4000))
+    t, y = time[near][::step], zf[near][::step]
+
+    def residual(theta):
+        trial = replace(passage, t_ref_s=theta[0], speed_m_s=theta[1], acceleration_m_s2=theta[2])
+        a = np.column_stack([np.ones_like(t), shape_function(trial.relative_positions(t), TEMPLATE_L_M)])
+        return y - a @ np.linalg.lstsq(a, y, rcond=None)[0]
+
+    theta0 = np.array([passage.t_ref_s, v0, passage.acceleration_m_s2])
+    span = float(t[-1] - t[0])
+    sol = optimize.least_squares(residual, theta0, x_scale=[0.1 / v0, 0.01 * v0, 0.1 * v0 / span],
+                                 method="lm")
+    refined = replace(passage, t_ref_s=float(sol.x[0]), speed_m_s=float(sol.x[1]),
+                      acceleration_m_s2=float(sol.x[2]))
+    moved = np.abs(refined.axle_times() - times) * v0
+    explained = 1.0 - 2.0 * sol.cost / max(float(np.sum((y - y.mean()) ** 2)), 1e-300)
+    if not sol.success or explained < MIN_REFINE_EXPLAINED or moved.max() > max_shift_m:
+        return passage
+    return refined
 
 
 #: Consecutive axles closer than this may show one merged deflection peak [m]
