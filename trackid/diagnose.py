@@ -78,8 +78,19 @@ MASS_PER_LENGTH = TRACK_PARAMETERS["paper-table1"]["mass_per_length"]
 #: An extension is a finding when it lowers the BIC by at least this much ...
 MIN_DELTA_BIC = 10.0
 #: ... and the RMS it explains, sqrt(rms_before^2 - rms_after^2), is at least
-#: this share of the noise level: smaller effects are not worth naming.
+#: its model's share of the noise level (``Model.min_explained``), set from
+#: clean records (development seeds 0-99, 5 and 15 um). The static line misses
+#: the dynamics of every passage a little (inertia, the small damping, the
+#: unsprung masses); the extensions that reshape every basin in time (damping,
+#: ground motion, the track grid's ringing) absorb up to 0.36 noise levels of
+#: a clean record with a BIC gain: for them this share.
 MIN_EXPLAINED_TO_NOISE = 0.4
+#: The sleepers' modulation absorbs up to 0.24 noise levels of a clean record.
+MIN_EXPLAINED_SLEEPERS = 0.3
+#: Extensions that never lowered a clean record's BIC by ``MIN_DELTA_BIC`` (a
+#: void, the stiffening support, an acceleration, the zero line's drift): an
+#: effect this small is named.
+MIN_EXPLAINED_UNMATCHED = 0.2
 #: Half-length of the stiffening support about the sensor that the
 #: nonlinear_foundation extension models [m]: loads farther off hardly bend the
 #: rail at the sensor.
@@ -411,6 +422,9 @@ class Model:
         errors (and a deflection by the noise too) for a finding: a void of
         zero depth still changes the model (the zone's support becomes
         tensionless) but is not a void.
+    min_explained : float
+        Least RMS the extension must explain for a finding, in noise levels
+        (``MIN_EXPLAINED_TO_NOISE`` unless set lower from clean records).
     """
 
     name: str
@@ -425,6 +439,7 @@ class Model:
     nests: tuple = ()
     defining: str = None
     polish: int = 1
+    min_explained: float = MIN_EXPLAINED_TO_NOISE
 
     @property
     def n_params(self):
@@ -557,9 +572,10 @@ BASE = Model("eq10", (), _no_start, (), _base_design)
 
 EXTENSIONS = {
     "baseline_drift": Model("baseline_drift", (), _no_start, (), _drift_design,
-                            coefficients=("drift_P1_mm", "drift_P2_mm")),
+                            coefficients=("drift_P1_mm", "drift_P2_mm"),
+                            min_explained=MIN_EXPLAINED_UNMATCHED),
     "speed_change": Model("speed_change", ("acceleration_m_s2",), lambda ctx, fits: [[0.0]],
-                          ((-3.0, 3.0),), _base_design),
+                          ((-3.0, 3.0),), _base_design, min_explained=MIN_EXPLAINED_UNMATCHED),
     "foundation_damping": Model("foundation_damping", ("damping_MN_s_per_m2",),
                                 lambda ctx, fits: [[0.05], [0.3]], ((0.0, 5.0),), _damped_design),
     # the void named is one under the sensor, at least two sleeper bays long
@@ -569,16 +585,17 @@ EXTENSIONS = {
                        _void_start, ((0.0, 15.0), (1.1, 9.0), (-0.9, 0.9), (15.0, 200.0), (0.003, 0.2)),
                        _void_design, coefficients=("cos_mm", "sin_mm"), load_dependent=True,
                        kinematics=False, nests=("track_grid_resonance",), defining="z_void_mm",
-                       polish=4),
+                       polish=4, min_explained=MIN_EXPLAINED_UNMATCHED),
     "nonlinear_foundation": Model("nonlinear_foundation", ("stiffening_ratio", "engage_mm"),
                                   _stiffening_start, ((0.0, 6.0), (0.01, 10.0)), _nonlinear_design,
-                                  load_dependent=True, kinematics=False),
+                                  load_dependent=True, kinematics=False,
+                                  min_explained=MIN_EXPLAINED_UNMATCHED),
     "sensor_base_motion": Model("sensor_base_motion", ("ground_mm_per_100kN", "distance_m"),
                                 lambda ctx, fits: [[0.02, 1.5], [0.02, 3.0]], ((0.0, 1.0), (0.5, 8.0)),
                                 _base_motion_design),
     "discrete_supports": Model("discrete_supports", ("spacing_m",), _spacing_start, ((0.45, 0.8),),
                                _discrete_design, coefficients=("cos", "sin"), load_dependent=True,
-                               polish=3),
+                               polish=3, min_explained=MIN_EXPLAINED_SLEEPERS),
     "track_grid_resonance": Model("track_grid_resonance", ("frequency_hz", "decay_s"),
                                   _resonance_start, ((15.0, 200.0), (0.003, 0.2)),
                                   _resonance_design, coefficients=("cos_mm", "sin_mm"),
@@ -860,13 +877,14 @@ def delta_bic(r_before, r_after, n_params, noise_rho):
 
 def is_candidate(finding, noise_mm):
     """The finding lowers the BIC by ``MIN_DELTA_BIC``, explains at least
-    ``MIN_EXPLAINED_TO_NOISE`` noise levels of RMS, and its model's defining
+    its model's ``min_explained`` noise levels of RMS, and its model's defining
     parameter (``Model.defining``) is two standard errors from zero and, if
     a deflection [mm], beyond the noise."""
-    name = EXTENSIONS[finding.cause].defining
+    model = EXTENSIONS[finding.cause]
+    name = model.defining
     floor = 0.0 if name is None else max(2 * finding.se[name], noise_mm if name.endswith("_mm") else 0.0)
     return (finding.delta_bic <= -MIN_DELTA_BIC
-            and finding.explained_mm >= MIN_EXPLAINED_TO_NOISE * noise_mm
+            and finding.explained_mm >= model.min_explained * noise_mm
             and (name is None or abs(finding.parameters[name]) > floor))
 
 

@@ -9,7 +9,7 @@ table kept in the README: share of correct verdicts, the median relative
 error of the cause's main parameter over the correctly diagnosed cases, and
 how many records hide an effect too small for the verdict to name: the base
 fit's RMS exceeds the noise, in quadrature (sqrt(rms^2 - noise^2)), by less
-than ``MIN_EXPLAINED_TO_NOISE`` noise levels. For clean records the correct verdict is ``none``; the
+than the cause's extension must explain (``Model.min_explained`` noise levels). For clean records the correct verdict is ``none``; the
 share of other verdicts is the false-discovery rate.
 Each case is also written as a JSON line to ``--log`` so that a partial run
 can be summarised with ``--summarise LOG``.
@@ -22,7 +22,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from .diagnose import MIN_EXPLAINED_TO_NOISE, diagnose
+from .diagnose import EXTENSIONS, diagnose
 from .hidden import HIDDEN, NOISE_LEVELS, hidden_cause_record
 from .identify import fit_record
 
@@ -72,11 +72,12 @@ def relative_error(case):
 
 
 def below_noise(case):
-    """The record's effect, sqrt(base rms^2 - noise^2), is under ``MIN_EXPLAINED_TO_NOISE`` noise levels."""
-    if "base_rms_mm" not in case:
+    """The record's effect, sqrt(base rms^2 - noise^2), is under the noise
+    levels its cause's extension must explain (``Model.min_explained``)."""
+    if "base_rms_mm" not in case or case["cause"] not in EXTENSIONS:
         return False
     effect = np.sqrt(max(case["base_rms_mm"] ** 2 - case["noise_mm"] ** 2, 0.0))
-    return effect < MIN_EXPLAINED_TO_NOISE * case["noise_mm"]
+    return effect < EXTENSIONS[case["cause"]].min_explained * case["noise_mm"]
 
 
 def summarise(cases):
