@@ -110,6 +110,30 @@ def test_a_model_must_beat_the_model_it_contains():
                                    **void)], 0.01) == "void_zone"
 
 
+def test_each_extension_is_named_above_its_own_threshold():
+    # a stiffening support never lowers a clean record's BIC; damping absorbs
+    # up to 0.36 noise levels of one, the sleepers' modulation 0.24
+    noise = 0.01
+    assert verdict([_finding("nonlinear_foundation", -50.0, 0.003)], noise) == "nonlinear_foundation"
+    assert verdict([_finding("foundation_damping", -50.0, 0.003)], noise) == "none"
+    assert verdict([_finding("foundation_damping", -50.0, 0.0045)], noise) == "foundation_damping"
+    assert verdict([_finding("discrete_supports", -50.0, 0.0025)], noise) == "none"
+    assert verdict([_finding("discrete_supports", -50.0, 0.0035)], noise) == "discrete_supports"
+    # the threshold does not replace the BIC's charge for the parameters
+    assert verdict([_finding("nonlinear_foundation", -5.0, 0.003)], noise) == "none"
+
+
+def test_a_small_stiffening_is_named():
+    # the loaded and the empty wagon's basins differ by 0.31 noise levels of
+    # RMS, which the 0.4 of the dynamic extensions left unnamed
+    d, truth = diagnosed("nonlinear_foundation", 23)
+    f = d.finding("nonlinear_foundation")
+    assert 0.2 * d.noise_mm < f.explained_mm < 0.4 * d.noise_mm
+    assert d.verdict == "nonlinear_foundation"
+    assert f.parameters["stiffening_ratio"] == pytest.approx(truth["stiffening_ratio"], rel=0.35)
+    assert f.parameters["engage_mm"] == pytest.approx(truth["engage_mm"], rel=0.15)
+
+
 def test_a_void_of_no_depth_is_no_finding():
     # depth 0 still changes the model (a tensionless zone): it must not name a void
     flat = _finding("void_zone", -500.0, 0.5, parameters={"z_void_mm": 1e-17}, se={"z_void_mm": 0.0})

@@ -153,3 +153,18 @@ def test_a_record_without_usable_samples_is_refused_not_crashed():
     with pytest.raises(RecordError, match="x.csv: no axle found"):
         P.find_passage(t, np.full(t.size, np.nan), None, np.array([0.0, 2.5, 20.0, 22.5]),
                        record_span_s=(0.0, 2.0), source="x.csv")
+
+
+def test_merged_freight_bogies_are_timed_by_the_trains_elastic_lines():
+    # Sgns bogies (1.8 m) at 44 m/s on L 0.85 m: at 15 um each bogie shows one
+    # peak, at its taller axle rather than its centre; the bogie match alone
+    # gave 1.07 m/s2 and the fit of Eq. (10) ten times the noise
+    from trackid.hidden import hidden_cause_record
+    from trackid.identify import fit_record
+
+    record, train, truth = hidden_cause_record("clean", seed=10, noise="15um")
+    fit = fit_record(record, train)
+    assert fit.passage.matched_as == "bogies"
+    assert fit.passage.speed_m_s == pytest.approx(truth["speed_m_s"], rel=0.002)
+    assert abs(fit.passage.acceleration_m_s2) < 0.05
+    assert fit.warnings == ()
