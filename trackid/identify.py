@@ -29,6 +29,7 @@ from . import elastic
 from .params import EI_UIC60
 from .passage import (WINDOW_DEFAULT, check_downward_positive, find_passage, group_axles,
                       window_assignment)
+from .record import finite_or_none
 
 #: Axles each side of a window's own axle whose elastic line enters its model.
 NEIGHBOURS = 2
@@ -626,7 +627,7 @@ class FitResult:
             "speed_source": p.speed_source,
             "pattern_match": {"axles_matched": p.n_matched, "axles": len(p.axle_order),
                               # none for a template match: no peak is timed
-                              "timing_rms_m": p.timing_rms_m if np.isfinite(p.timing_rms_m) else None,
+                              "timing_rms_m": finite_or_none(p.timing_rms_m),
                               "direction_ambiguous": bool(p.ambiguous_direction),
                               "matched_as": p.matched_as},
             "axles": [{"index": x.index, "vehicle": x.vehicle, "time_s": x.time_s,
@@ -637,7 +638,7 @@ class FitResult:
             "groups": [group(g) for g in self.groups],
             "summary": group(self.summary),
             **({"channels": [{"name": c.name, "sensor_x_m": c.sensor_x_m,
-                              "axle_timing_rms_m": c.consistency_m if np.isfinite(c.consistency_m) else None,
+                              "axle_timing_rms_m": finite_or_none(c.consistency_m),
                               "zero_offset_mm": c.zero_offset_m * 1e3,
                               "groups": [group(g) for g in c.groups],
                               "summary": group(c.summary)} for c in self.channels]}

@@ -13,6 +13,14 @@ class RecordError(ValueError):
     """A record that cannot be used; the message names file, place and expectation."""
 
 
+def finite_or_none(value):
+    """``value`` as a float, or None (JSON null, SQL NULL) for NaN, inf or a missing value."""
+    if value is None:
+        return None
+    value = float(value)
+    return value if np.isfinite(value) else None
+
+
 @dataclass(frozen=True)
 class Record:
     """One passage measured by one or more synchronous deflection sensors.

@@ -32,13 +32,12 @@ from contextlib import contextmanager
 import csv
 import datetime as dt
 import json
-import math
 from pathlib import Path
 import sqlite3
 
 import numpy as np
 
-from .record import RecordError
+from .record import RecordError, finite_or_none
 
 __all__ = ["SurveyError", "SCHEMA_VERSION", "TABLES", "open_store", "transaction",
            "begin_survey", "sync_rows", "store_result", "finish_survey", "export_tables",
@@ -185,14 +184,6 @@ def _json_scalar(o):
     if isinstance(o, np.generic):
         return o.item()
     raise TypeError(f"{type(o).__name__} is not JSON serialisable")
-
-
-def _number(value):
-    """A finite float, or None (SQL NULL) for NaN, inf or a missing value."""
-    if value is None:
-        return None
-    value = float(value)
-    return value if math.isfinite(value) else None
 
 
 @contextmanager
@@ -364,7 +355,7 @@ def store_result(conn, record_id, result):
         if result["status"] == "error":
             cur = conn.execute("UPDATE records SET status='error', error=?, fit_s=?, "
                                "finished_utc=? WHERE record_id=? AND status='pending'",
-                               (result["error"], _number(result.get("fit_s")), finished,
+                               (result["error"], finite_or_none(result.get("fit_s")), finished,
                                 record_id))
             return cur.rowcount == 1
         fit = result["fit"]
@@ -375,30 +366,30 @@ def store_result(conn, record_id, result):
             + ", ".join(f"{k}=?" for k in _GROUP_KEYS)
             + ", converged=?, n_warnings=?, warnings_json=?, verdict=?, fit_json=?, "
             "diagnosis_json=?, fit_s=?, finished_utc=? WHERE record_id=? AND status='pending'",
-            [fit["channel"], _number(fit["speed_m_s"]), _number(fit["acceleration_m_s2"]),
-             fit["direction"], len(fit["axles"])] + [_number(s[k]) for k in _GROUP_KEYS]
+            [fit["channel"], finite_or_none(fit["speed_m_s"]), finite_or_none(fit["acceleration_m_s2"]),
+             fit["direction"], len(fit["axles"])] + [finite_or_none(s[k]) for k in _GROUP_KEYS]
             + [int(bool(fit["solver"]["converged"])), len(fit["warnings"]),
                _json(fit["warnings"]), result.get("verdict"), _json(fit),
                _json(result["diagnosis"]) if result.get("diagnosis") else None,
-               _number(result.get("fit_s")), finished, record_id])
+               finite_or_none(result.get("fit_s")), finished, record_id])
         if cur.rowcount != 1:
             return False
         conn.executemany(
             "INSERT INTO axles VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-            [(record_id, a["index"], a["vehicle"], _number(a["time_s"]),
-              _number(a["wheel_load_kN"]), _number(a["wheel_load_se_kN"]),
-              _number(a["axle_load_if_symmetric_kN"]), int(bool(a["peak_found"])))
+            [(record_id, a["index"], a["vehicle"], finite_or_none(a["time_s"]),
+              finite_or_none(a["wheel_load_kN"]), finite_or_none(a["wheel_load_se_kN"]),
+              finite_or_none(a["axle_load_if_symmetric_kN"]), int(bool(a["peak_found"])))
              for a in fit["axles"]])
         conn.executemany(
             f"INSERT INTO groups VALUES ({', '.join('?' * (6 + len(_GROUP_KEYS)))})",
             [(record_id, i, min(g["axles"]), max(g["axles"]), len(g["axles"]))
-             + tuple(_number(g[k]) for k in _GROUP_KEYS) + (g["n_samples"],)
+             + tuple(finite_or_none(g[k]) for k in _GROUP_KEYS) + (g["n_samples"],)
              for i, g in enumerate(fit["groups"])])
         findings = (result.get("diagnosis") or {}).get("findings", [])
         conn.executemany(
             f"INSERT INTO findings VALUES ({', '.join('?' * (5 + len(_FINDING_KEYS)))})",
             [(record_id, i, str(f.get("cause", "")), _json(f.get("parameters", {})))
-             + tuple(_number(f.get(k)) for k in _FINDING_KEYS) + (_json(f),)
+             + tuple(finite_or_none(f.get(k)) for k in _FINDING_KEYS) + (_json(f),)
              for i, f in enumerate(findings)])
     return True
 
