@@ -467,10 +467,10 @@ MIN_REFINE_EXPLAINED = 0.9
 def refine_by_template(time, z, valid, passage, *, max_shift_m):
     """The passage whose kinematics best fit the train's elastic lines to the record.
 
-    t_ref, v and a are refined by least squares on the samples within
-    3 L of an axle, the record modelled as a zero line plus one Eq. (9) shape
-    function (L = ``TEMPLATE_L_M``) per axle, each with its own best scale
-    (linear, solved at every step).
+    t_ref, v and a are refined by least squares on the samples from 3 L
+    before the first axle passes to 3 L after the last, the record modelled
+    as a zero line plus one Eq. (9) shape function (L = ``TEMPLATE_L_M``) per
+    axle, each with its own best scale (linear, solved at every step).
 
     Parameters
     ----------
@@ -507,9 +507,9 @@ def refine_by_template(time, z, valid, passage, *, max_shift_m):
                       acceleration_m_s2=float(sol.x[2]))
     moved = np.abs(refined.axle_times() - times) * v0
     explained = 1.0 - 2.0 * sol.cost / max(float(np.sum((y - y.mean()) ** 2)), 1e-300)
-    if not sol.success or explained < MIN_REFINE_EXPLAINED or moved.max() > max_shift_m:
-        return passage
-    return refined
+    # (a train that would stop before its last axle passes has NaN times: kept out too)
+    keep = sol.success and explained >= MIN_REFINE_EXPLAINED and bool(np.all(moved <= max_shift_m))
+    return refined if keep else passage
 
 
 #: Consecutive axles closer than this may show one merged deflection peak [m]
