@@ -83,6 +83,9 @@ def test_cli_writes_the_diagnose_schema(tmp_path, capsys):
     keys = {"cause", "parameters", "rms_before_mm", "rms_after_mm", "delta_bic",
             "holdout_rms_before_mm", "holdout_rms_after_mm"}
     assert all(keys <= set(f) for f in doc["findings"])
+    # the speed change must explain a fifth of the noise, the drift too
+    assert all(f["explained_threshold_mm"] == pytest.approx(0.2 * doc["noise_mm"])
+               for f in doc["findings"])
 
 
 def _train_toml(train):

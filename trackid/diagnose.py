@@ -966,7 +966,9 @@ class Diagnosis:
                          "parameters": self.base.parameters, "rms_mm": self.base.rms_mm},
                 "noise_mm": self.noise_mm, "noise_lag1_correlation": self.context.noise_rho,
                 "verdict": self.verdict,
-                "findings": [f.to_dict() for f in sorted(self.findings, key=lambda f: f.delta_bic)],
+                "findings": [{**f.to_dict(), "explained_threshold_mm":
+                              EXTENSIONS[f.cause].min_explained * self.noise_mm}
+                             for f in sorted(self.findings, key=lambda f: f.delta_bic)],
                 "residual_analysis": self.residuals, "seconds": self.seconds}
 
 
@@ -1140,16 +1142,18 @@ def format_diagnosis(d):
              f"base     Eq. (10), one L = {d.base.parameters['L_m']:.3f} m, constant speed "
              f"{d.base.parameters['speed_m_s']:.2f} m/s: rms {d.base.rms_mm:.4f} mm, "
              f"noise {d.noise_mm:.4f} mm", "",
-             f"{'cause':<22} {'k':>2} {'rms after':>10} {'explained':>10} {'dBIC':>10} "
+             f"{'cause':<22} {'k':>2} {'rms after':>10} {'explained':>10} {'needs':>7} {'dBIC':>10} "
              f"{'holdout':>16}  parameters"]
     for f in sorted(d.findings, key=lambda f: f.delta_bic):
         par = ", ".join(f"{k}={v:.4g}" for k, v in f.parameters.items() if k != "L_m")
+        needs = EXTENSIONS[f.cause].min_explained * d.noise_mm
         lines.append(f"{f.cause:<22} {f.n_params:>2} {f.rms_after_mm:>10.4f} {f.explained_mm:>10.4f} "
-                     f"{f.delta_bic:>10.1f} {f.holdout_rms_before_mm:>7.4f}->{f.holdout_rms_after_mm:<7.4f}"
-                     f"  {par}")
+                     f"{needs:>7.4f} {f.delta_bic:>10.1f} "
+                     f"{f.holdout_rms_before_mm:>7.4f}->{f.holdout_rms_after_mm:<7.4f}  {par}")
     lines += ["", f"verdict  {d.verdict}"]
     lines += [f"note     {f.cause}: {n}" for f in d.findings for n in f.notes]
     lines += [f"cost     {d.seconds:.1f} s",
-              "  rms in mm; dBIC < 0 favours the extension (AR(1) effective sample count); "
+              "  rms in mm; needs: the rms an extension must explain to be named (its share of the "
+              "noise); dBIC < 0 favours the extension (AR(1) effective sample count); "
               "holdout: rms on held-out bogies before -> after"]
     return "\n".join(lines)
