@@ -44,9 +44,11 @@ sqrt(rms_base^2 - noise^2) after the Eq. (10) fit, is a fraction of the
 noise (a stiffening that barely engages, or engages under light and heavy
 wheels alike; a stiff track with little damping; pads stiff enough to smear
 the sleepers out) the correct verdict of a cautious diagnosis is ``none``.
-Below 0.4 noise levels (the verdict's threshold) in the README's 50-case
-table (seeds 100-149): 29 of 50 stiffening, 10 of 50 discrete-support and 4
-of 50 damped records at 5 um; 40, 31 and 19 at 15 um. The ranges are kept
+Below the threshold of the cause's extension (``Model.min_explained``: 0.2
+noise levels for the stiffening, 0.3 for the sleepers, 0.4 for damping) in
+the README's 50-case table (seeds 100-149): 16 of 50 stiffening, 6 of 50
+discrete-support and 4 of 50 damped records at 5 um; 28, 26 and 19 at
+15 um. The ranges are kept
 as they are met on track rather than narrowed to the detectable part; the
 table counts these records as misses.
 
