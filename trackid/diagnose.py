@@ -88,8 +88,8 @@ MIN_EXPLAINED_TO_NOISE = 0.4
 #: The sleepers' modulation absorbs up to 0.24 noise levels of a clean record.
 MIN_EXPLAINED_SLEEPERS = 0.3
 #: Extensions that never lowered a clean record's BIC by ``MIN_DELTA_BIC`` (a
-#: void, the stiffening support, an acceleration, the zero line's drift): an
-#: effect this small is named.
+#: void, the stiffening support, an acceleration, the zero line's drift) name
+#: an effect down to this share.
 MIN_EXPLAINED_UNMATCHED = 0.2
 #: Half-length of the stiffening support about the sensor that the
 #: nonlinear_foundation extension models [m]: loads farther off hardly bend the
@@ -875,16 +875,20 @@ def delta_bic(r_before, r_after, n_params, noise_rho):
     return float(n_eff * np.log(ratio) + n_params * np.log(n_eff))
 
 
+def explained_threshold_mm(cause, noise_mm):
+    """The RMS [mm] the extension of ``cause`` must explain to be named (``Model.min_explained``)."""
+    return EXTENSIONS[cause].min_explained * noise_mm
+
+
 def is_candidate(finding, noise_mm):
     """The finding lowers the BIC by ``MIN_DELTA_BIC``, explains at least
     its model's ``min_explained`` noise levels of RMS, and its model's defining
     parameter (``Model.defining``) is two standard errors from zero and, if
     a deflection [mm], beyond the noise."""
-    model = EXTENSIONS[finding.cause]
-    name = model.defining
+    name = EXTENSIONS[finding.cause].defining
     floor = 0.0 if name is None else max(2 * finding.se[name], noise_mm if name.endswith("_mm") else 0.0)
     return (finding.delta_bic <= -MIN_DELTA_BIC
-            and finding.explained_mm >= model.min_explained * noise_mm
+            and finding.explained_mm >= explained_threshold_mm(finding.cause, noise_mm)
             and (name is None or abs(finding.parameters[name]) > floor))
 
 
@@ -966,8 +970,8 @@ class Diagnosis:
                          "parameters": self.base.parameters, "rms_mm": self.base.rms_mm},
                 "noise_mm": self.noise_mm, "noise_lag1_correlation": self.context.noise_rho,
                 "verdict": self.verdict,
-                "findings": [{**f.to_dict(), "explained_threshold_mm":
-                              EXTENSIONS[f.cause].min_explained * self.noise_mm}
+                "findings": [{**f.to_dict(),
+                              "explained_threshold_mm": explained_threshold_mm(f.cause, self.noise_mm)}
                              for f in sorted(self.findings, key=lambda f: f.delta_bic)],
                 "residual_analysis": self.residuals, "seconds": self.seconds}
 
@@ -1146,9 +1150,8 @@ def format_diagnosis(d):
              f"{'holdout':>16}  parameters"]
     for f in sorted(d.findings, key=lambda f: f.delta_bic):
         par = ", ".join(f"{k}={v:.4g}" for k, v in f.parameters.items() if k != "L_m")
-        needs = EXTENSIONS[f.cause].min_explained * d.noise_mm
         lines.append(f"{f.cause:<22} {f.n_params:>2} {f.rms_after_mm:>10.4f} {f.explained_mm:>10.4f} "
-                     f"{needs:>7.4f} {f.delta_bic:>10.1f} "
+                     f"{explained_threshold_mm(f.cause, d.noise_mm):>7.4f} {f.delta_bic:>10.1f} "
                      f"{f.holdout_rms_before_mm:>7.4f}->{f.holdout_rms_after_mm:<7.4f}  {par}")
     lines += ["", f"verdict  {d.verdict}"]
     lines += [f"note     {f.cause}: {n}" for f in d.findings for n in f.notes]

@@ -22,7 +22,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from .diagnose import EXTENSIONS, diagnose
+from .diagnose import EXTENSIONS, diagnose, explained_threshold_mm
 from .hidden import HIDDEN, NOISE_LEVELS, hidden_cause_record
 from .identify import fit_record
 
@@ -77,7 +77,7 @@ def below_noise(case):
     if "base_rms_mm" not in case or case["cause"] not in EXTENSIONS:
         return False
     effect = np.sqrt(max(case["base_rms_mm"] ** 2 - case["noise_mm"] ** 2, 0.0))
-    return effect < EXTENSIONS[case["cause"]].min_explained * case["noise_mm"]
+    return effect < explained_threshold_mm(case["cause"], case["noise_mm"])
 
 
 def summarise(cases):
