@@ -93,7 +93,8 @@ def summarise(cases):
             ok = sum(c["verdict"] == want for c in sel)
             errs = [e for e in map(relative_error, sel) if e is not None]
             wrong = [c["verdict"] for c in sel if c["verdict"] != want]
-            common = max(set(wrong), key=wrong.count) if wrong else "-"
+            # ties named in alphabetical order (a set's order changes from run to run)
+            common = max(sorted(set(wrong)), key=wrong.count) if wrong else "-"
             err = f"{100 * np.median(errs):.0f} %" if errs else "-"
             label = "clean (false discoveries)" if cause == "clean" else cause
             hidden = "-" if cause == "clean" else str(sum(map(below_noise, sel)))
