@@ -204,3 +204,24 @@ def test_a_sleeper_ripple_that_a_ringing_fits_as_well_is_named_discrete_supports
     assert ring.explained_mm > sleepers.explained_mm
     assert d.verdict == "discrete_supports"
     assert sleepers.parameters["spacing_m"] == pytest.approx(truth["spacing_m"], rel=0.05)
+
+
+def test_the_table_counts_each_cause_against_its_own_threshold():
+    from trackid.diagnose_table import below_noise, summarise
+
+    def case(cause, verdict, effect, found=None, truth=None):
+        # a base fit whose RMS exceeds the noise (0.01 mm) by ``effect`` noise levels in quadrature
+        return {"cause": cause, "noise": "5um", "verdict": verdict, "noise_mm": 0.01,
+                "base_rms_mm": 0.01 * np.sqrt(1 + effect ** 2), "found": found or {},
+                "truth": truth or {}, "diagnose_s": 1.0}
+
+    assert not below_noise(case("nonlinear_foundation", "none", 0.3))     # its threshold is 0.2
+    assert below_noise(case("foundation_damping", "none", 0.3))           # its threshold is 0.4
+    cases = [case("nonlinear_foundation", "nonlinear_foundation", 1.0,
+                  {"stiffening_ratio": 1.1}, {"stiffening_ratio": 1.0}),
+             case("nonlinear_foundation", "none", 0.1), case("nonlinear_foundation", "void_zone", 0.5),
+             case("clean", "none", 0.0)]
+    rows = summarise(cases).splitlines()
+    # one of three named, r 10 % off, a tie of wrong verdicts named alphabetically, one below 0.2
+    assert "| nonlinear_foundation | 5um | 3 | 1/3 (33 %) | 10 % | none | 1 |" in rows
+    assert "| clean (false discoveries) | 5um | 1 | 1/1 (100 %) | - | - | - |" in rows
