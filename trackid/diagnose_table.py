@@ -9,8 +9,9 @@ table kept in the README: share of correct verdicts, the median relative
 error of the cause's main parameter over the correctly diagnosed cases, and
 how many records hide an effect too small for the verdict to name: the base
 fit's RMS exceeds the noise, in quadrature (sqrt(rms^2 - noise^2)), by less
-than the cause's extension must explain (``Model.min_explained`` noise levels). For clean records the correct verdict is ``none``; the
-share of other verdicts is the false-discovery rate.
+than the cause's extension must explain (``Model.min_explained`` noise
+levels). For clean records the correct verdict is ``none``; the share of
+other verdicts is the false-discovery rate.
 Each case is also written as a JSON line to ``--log`` so that a partial run
 can be summarised with ``--summarise LOG``.
 """

@@ -352,6 +352,9 @@ MAX_TEMPLATE_OUTSIDE = 0.5
 #: Characteristic length of the template's elastic lines [m]: a typical track;
 #: the match places basins, the fit of Eq. (10) then finds L.
 TEMPLATE_L_M = 0.75
+#: Reach of a template's line on either side of its axle [m]: beyond 3 L the
+#: line of Eq. (9) is under 5 % of its peak.
+TEMPLATE_REACH_M = 3.0 * TEMPLATE_L_M
 
 
 def match_train_template(time, z, valid, axle_positions_m, *, record_span_s, speed_m_s=None,
@@ -391,7 +394,7 @@ def match_train_template(time, z, valid, axle_positions_m, *, record_span_s, spe
                           f"{train_name} passing")
     zf = zf - np.median(zf[:max(10, len(zf) // 20)])
     dt = float(np.median(np.diff(time)))
-    margin = 3.0 * TEMPLATE_L_M
+    margin = TEMPLATE_REACH_M
     span_s = float(record_span_s[1] - record_span_s[0])
 
     def best_origin(offsets, v):
@@ -467,10 +470,11 @@ MIN_REFINE_EXPLAINED = 0.9
 def refine_by_template(time, z, valid, passage, *, max_shift_m):
     """The passage whose kinematics best fit the train's elastic lines to the record.
 
-    t_ref, v and a are refined by least squares on the samples from 3 L
-    before the first axle passes to 3 L after the last, the record modelled
-    as a zero line plus one Eq. (9) shape function (L = ``TEMPLATE_L_M``) per
-    axle, each with its own best scale (linear, solved at every step).
+    t_ref, v and a are refined by least squares on the samples from
+    ``TEMPLATE_REACH_M`` before the first axle passes to as far after the
+    last, the record modelled as a zero line plus one Eq. (9) shape function
+    (L = ``TEMPLATE_L_M``) per axle, each with its own best scale (linear,
+    solved at every step).
 
     Parameters
     ----------
@@ -490,7 +494,8 @@ def refine_by_template(time, z, valid, passage, *, max_shift_m):
     zf = _bridged(time, z, valid)
     times = passage.axle_times()
     v0 = passage.speed_m_s
-    near = (time > times.min() - 3 * TEMPLATE_L_M / v0) & (time < times.max() + 3 * TEMPLATE_L_M / v0)
+    reach = TEMPLATE_REACH_M / v0
+    near = (time > times.min() - reach) & (time < times.max() + reach)
     step = max(1, int(near.sum() // 4000))
     t, y = time[near][::step], zf[near][::step]
 
