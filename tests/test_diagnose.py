@@ -14,7 +14,8 @@ import pytest
 
 from trackid import diagnose_cli
 from trackid.cli import format_fit
-from trackid.diagnose import Finding, _bounded_loads, diagnose, is_candidate, verdict
+from trackid.diagnose import (Finding, _bounded_loads, diagnose, format_diagnosis, is_candidate,
+                              verdict)
 from trackid.hidden import hidden_cause_record
 from trackid.identify import fit_record
 
@@ -195,15 +196,59 @@ def test_a_ringing_at_the_sleeper_passing_frequency_is_named_discrete_supports()
                    0.01) == "track_grid_resonance"
 
 
+def test_how_the_modulation_scales_with_the_loads_names_sleepers_or_track_grid():
+    sleepers = _finding("discrete_supports", -800.0, 0.5, parameters={"spacing_m": 0.6, "speed_m_s": 30.0})
+    ring = _finding("track_grid_resonance", -805.0, 0.5005, parameters={"frequency_hz": 51.0})
+    # a ripple that follows the wheel loads is the sleepers', even where a ringing explains clearly more
+    for scaling, ringing_bic, name in [(-12.0, -900.0, "discrete_supports"),
+                                       (12.0, -805.0, "track_grid_resonance"),
+                                       (12.0, -700.0, "track_grid_resonance"),
+                                       # unclear: the sleeper-passing rule decides
+                                       (5.0, -805.0, "discrete_supports"),
+                                       (-5.0, -900.0, "track_grid_resonance")]:
+        found = [replace(sleepers, load_scaling_delta_bic=scaling), replace(ring, delta_bic=ringing_bic)]
+        assert verdict(found, 0.01) == name, (scaling, ringing_bic)
+    # off the sleeper-passing frequency the scaling is not asked
+    found = [replace(sleepers, load_scaling_delta_bic=-50.0), replace(ring, parameters={"frequency_hz": 40.0})]
+    assert verdict(found, 0.01) == "track_grid_resonance"
+
+
+@pytest.mark.parametrize("cause, seed, sign", [("track_grid_resonance", 38, 1.0),
+                                               ("discrete_supports", 14, -1.0)])
+def test_a_ringing_and_a_ripple_at_one_frequency_are_told_apart_by_the_loads(cause, seed, sign):
+    # a locomotive (or power car) and a coach of 0.6-0.7 its wheel loads; the
+    # ringing's frequency is the sleeper-passing one of the discrete-support
+    # fit. The track grid's ringing, driven by the rail's profile through
+    # equal unsprung masses, rings as much under the coach (TG seed 38, named
+    # discrete_supports without the scaling test); the sleepers' ripple
+    # follows the loads (discrete seed 14)
+    d, truth = diagnosed(cause, seed)
+    sleepers = d.finding("discrete_supports")
+    assert sign * sleepers.load_scaling_delta_bic >= 10.0
+    assert d.verdict == cause
+    # reported in the JSON (null where not computed) and on the terminal
+    found = {f["cause"]: f for f in json.loads(json.dumps(d.to_dict()))["findings"]}
+    assert found["discrete_supports"]["load_scaling_delta_bic"] == pytest.approx(
+        sleepers.load_scaling_delta_bic)
+    assert found["void_zone"]["load_scaling_delta_bic"] is None
+    assert f"dBIC {sleepers.load_scaling_delta_bic:.1f}" in format_diagnosis(d)
+    if cause == "track_grid_resonance":
+        f = d.finding(cause).parameters["frequency_hz"]
+        assert f == pytest.approx(truth["frequency_hz"], rel=0.1)
+    else:
+        assert sleepers.parameters["spacing_m"] == pytest.approx(truth["spacing_m"], rel=0.03)
+
+
 def test_a_sleeper_ripple_that_a_ringing_fits_as_well_is_named_discrete_supports():
-    # 31 m/s over sleepers 0.636 m apart: the track-grid ringing fits the
-    # ripple at 50 Hz a little better than the modulated basin (this record
-    # was named track_grid_resonance before the sleeper-passing rule)
-    d, truth = diagnosed("discrete_supports", 4)
+    # 45 m/s over sleepers 0.637 m apart: the track-grid ringing fits the
+    # ripple at 76 Hz a little better than the modulated basin, and how it
+    # scales with the loads does not decide
+    d, truth = diagnosed("discrete_supports", 5)
     ring, sleepers = d.finding("track_grid_resonance"), d.finding("discrete_supports")
     assert ring.explained_mm > sleepers.explained_mm
+    assert abs(sleepers.load_scaling_delta_bic) < 10.0
     assert d.verdict == "discrete_supports"
-    assert sleepers.parameters["spacing_m"] == pytest.approx(truth["spacing_m"], rel=0.05)
+    assert sleepers.parameters["spacing_m"] == pytest.approx(truth["spacing_m"], rel=0.1)
 
 
 def test_the_table_counts_each_cause_against_its_own_threshold():

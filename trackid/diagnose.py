@@ -42,6 +42,15 @@ The base model is Eq. (10) with one L for the passage, a constant offset
                         decay time, two phase components)
 ======================  =====================================================
 
+At one constant speed a ringing at the sleeper-passing frequency v/a and the
+sleepers' ripple are one signal. Where both qualify there, the ripple is
+refitted with one amplitude for every wheel (``UNIFORM_RIPPLE``): a ripple
+that follows the wheel loads is the sleepers' (a deflection over discrete
+supports scales with the load), one that does not is the track grid's (the
+rail's profile drives it through the unsprung masses, whatever the static
+load); see :func:`load_scaling_delta_bic`. A train whose wheels carry about
+equal loads leaves the question open.
+
 Gain is measured three ways: RMS before and after; the Bayesian information
 criterion, charged ln(n_eff) per extra parameter, where n_eff is the sample
 count of the residual treated as AR(1) noise, n (1 - rho) / (1 + rho) with rho
@@ -58,6 +67,7 @@ References
 """
 import time
 from dataclasses import dataclass, field, replace
+from functools import partial
 from typing import Callable
 
 import numpy as np
@@ -68,6 +78,7 @@ from .dynamics import steady_state_deflection
 from .params import TRACK_PARAMETERS
 from .identify import MAX_LOAD_TO_NOMINAL
 from .passage import noise_level
+from .record import finite_or_none
 
 #: Samples within this distance of an axle enter the diagnosis [m].
 ANALYSIS_MARGIN_M = 3.0
@@ -507,14 +518,16 @@ def _base_motion_design(ctx, th, loads):
     return elastic_columns(rel, th["L_m"], ctx.ei) - ground, _offset(ctx), None
 
 
-def _discrete_design(ctx, th, loads):
+def _discrete_design(ctx, th, loads, *, per_wheel=True):
     # the basin modulated by (1 + cos c + sin s) at the wheel's place among the
     # sleepers; c and s enter linearly with the loads of the previous pass, so
-    # that each spacing of the start grid is judged with its best modulation
+    # that each spacing of the start grid is judged with its best modulation.
+    # per_wheel=False gives every wheel the mean load's ripple (UNIFORM_RIPPLE)
     rel = ctx.relative_m(th["shift_s"], th["speed_m_s"])
     phase = 2 * np.pi * rel / th["spacing_m"]
     basin = elastic_columns(rel, th["L_m"], ctx.ei)
-    loaded = basin * np.where(ctx.active, loads, 0.0)[None, :]
+    weight = loads if per_wheel else np.full_like(loads, np.mean(loads[ctx.active]))
+    loaded = basin * np.where(ctx.active, weight, 0.0)[None, :]
     ripple = np.column_stack([(loaded * np.cos(phase)).sum(axis=1), (loaded * np.sin(phase)).sum(axis=1)])
     return basin, np.hstack([_offset(ctx), ripple]), None
 
@@ -601,6 +614,13 @@ EXTENSIONS = {
                                   _resonance_design, coefficients=("cos_mm", "sin_mm"),
                                   kinematics=False),
 }
+
+#: The sleepers' ripple at one amplitude for every wheel, whatever its load:
+#: the shape of a track grid ringing that the rail's profile drives through
+#: the unsprung masses (the dynamic force does not scale with the static
+#: load), for :func:`load_scaling_delta_bic`.
+UNIFORM_RIPPLE = replace(EXTENSIONS["discrete_supports"], name="uniform_ripple",
+                         design=partial(_discrete_design, per_wheel=False))
 
 
 # --------------------------------------------------------------------------- fitting
@@ -847,6 +867,9 @@ class Finding:
     seconds: float
     beats: dict = field(default_factory=dict)
     notes: tuple = ()
+    #: discrete_supports only, where a ringing shares its frequency
+    #: (:func:`load_scaling_delta_bic`); NaN otherwise
+    load_scaling_delta_bic: float = float("nan")
 
     @property
     def explained_mm(self):
@@ -859,7 +882,9 @@ class Finding:
                 "explained_rms_mm": self.explained_mm, "delta_bic": self.delta_bic,
                 "holdout_rms_before_mm": self.holdout_rms_before_mm,
                 "holdout_rms_after_mm": self.holdout_rms_after_mm,
-                "delta_bic_over_nested": self.beats, "notes": list(self.notes),
+                "delta_bic_over_nested": self.beats,
+                "load_scaling_delta_bic": finite_or_none(self.load_scaling_delta_bic),
+                "notes": list(self.notes),
                 "seconds": self.seconds}
 
 
@@ -903,6 +928,29 @@ def at_sleeper_passing(ringing, discrete):
             and abs(ringing.parameters["frequency_hz"] / passing_hz - 1.0) <= SLEEPER_PASSING_TOLERANCE)
 
 
+def load_scaling_delta_bic(ctx, sleepers):
+    """How the ripple of the discrete-support fit scales with the wheel loads: a BIC difference.
+
+    BIC of the fitted ripple, scaled by each wheel's load, minus that of the
+    same ripple at one amplitude for every wheel (``UNIFORM_RIPPLE``, refitted
+    from the discrete-support fit; both have the same parameters). Negative:
+    the modulation follows the static loads, as the deflection over discrete
+    supports does. Positive: it does not, as a track grid ringing driven by
+    the rail's profile through the unsprung masses does not (its dynamic force
+    is independent of the static load). Near zero where the wheels carry
+    about equal loads: there the two are one signal.
+
+    Parameters
+    ----------
+    ctx : Context
+    sleepers : ExtensionFit
+        The discrete-support fit.
+    """
+    uniform = fit_model(UNIFORM_RIPPLE, ctx, theta0=sleepers.theta)
+    return delta_bic(ctx.z_mm - uniform.prediction_mm, ctx.z_mm - sleepers.prediction_mm, 0,
+                     ctx.noise_rho)
+
+
 def beats_clearly(finding, other, noise_mm):
     """``finding`` explains beyond ``other`` as a candidate explains beyond the
     base model: ``MIN_EXPLAINED_TO_NOISE`` noise levels of RMS and a BIC lower
@@ -919,10 +967,13 @@ def verdict(findings, noise_mm):
     does not make the held-out axles worse; the verdict is the qualifying
     finding that explains most, unless its model contains a qualifying one
     (``Model.nests``) whose BIC it does not beat by ``MIN_DELTA_BIC``
-    (``Finding.beats``): then the contained, simpler one. A track-grid
-    ringing at the sleeper-passing frequency (:func:`at_sleeper_passing`) is
-    named ``discrete_supports`` unless it beats that finding clearly
-    (:func:`beats_clearly`).
+    (``Finding.beats``): then the contained, simpler one. Where the verdict
+    is the track grid or the sleepers and both qualify with the ringing at
+    the sleeper-passing frequency (:func:`at_sleeper_passing`), the two are
+    one signal: the modulation's scaling with the wheel loads names the cause
+    when it is clear (:func:`load_scaling_delta_bic` beyond ``MIN_DELTA_BIC``
+    either way); else the ringing is named ``discrete_supports`` unless it
+    beats that finding clearly (:func:`beats_clearly`).
     """
     ok = {f.cause: f for f in findings if is_candidate(f, noise_mm)
           and not f.holdout_rms_after_mm > f.holdout_rms_before_mm}
@@ -934,12 +985,19 @@ def verdict(findings, noise_mm):
     for inner in EXTENSIONS[best.cause].nests:
         if inner in ok and best.beats.get(inner, 0.0) > -MIN_DELTA_BIC:
             name = inner
-    # a ringing at the sleeper-passing frequency is the sleepers' modulation
-    # unless it explains clearly more: at one constant speed the two are one signal
-    discrete = ok.get("discrete_supports")
-    if name == "track_grid_resonance" and discrete is not None \
-            and at_sleeper_passing(ok[name], discrete) and not beats_clearly(ok[name], discrete, noise_mm):
-        name = "discrete_supports"
+    # at one constant speed a ringing at the sleeper-passing frequency and the
+    # sleepers' modulation are one signal: how it scales with the loads tells
+    # them apart; failing that, the ringing must explain clearly more
+    discrete, ringing = ok.get("discrete_supports"), ok.get("track_grid_resonance")
+    if name in ("discrete_supports", "track_grid_resonance") and None not in (discrete, ringing) \
+            and at_sleeper_passing(ringing, discrete):
+        scaling = discrete.load_scaling_delta_bic
+        if scaling <= -MIN_DELTA_BIC:
+            name = "discrete_supports"
+        elif scaling >= MIN_DELTA_BIC:
+            name = "track_grid_resonance"
+        elif name == "track_grid_resonance" and not beats_clearly(ringing, discrete, noise_mm):
+            name = "discrete_supports"
     return name
 
 
@@ -1017,6 +1075,12 @@ def diagnose(fit, *, causes=CAUSES, holdout=True):
         for inner in EXTENSIONS[cause].nests:
             if inner in found:
                 _compare_nested(ctx, cause, inner, fits, found, record)
+    sleepers, ringing = found.get("discrete_supports"), found.get("track_grid_resonance")
+    if None not in (sleepers, ringing) and at_sleeper_passing(ringing, sleepers):
+        t0 = time.perf_counter()
+        found["discrete_supports"] = replace(
+            sleepers, load_scaling_delta_bic=load_scaling_delta_bic(ctx, fits["discrete_supports"]),
+            seconds=sleepers.seconds + time.perf_counter() - t0)
     findings = [found[c] for c in causes]
     # held-out axles only for the candidates: the others cannot win the verdict
     candidates = [i for i, f in enumerate(findings) if is_candidate(f, ctx.noise_mm)]
@@ -1153,6 +1217,12 @@ def format_diagnosis(d):
         lines.append(f"{f.cause:<22} {f.n_params:>2} {f.rms_after_mm:>10.4f} {f.explained_mm:>10.4f} "
                      f"{explained_threshold_mm(f.cause, d.noise_mm):>7.4f} {f.delta_bic:>10.1f} "
                      f"{f.holdout_rms_before_mm:>7.4f}->{f.holdout_rms_after_mm:<7.4f}  {par}")
+    scaling = next((f.load_scaling_delta_bic for f in d.findings if f.cause == "discrete_supports"),
+                   float("nan"))
+    if np.isfinite(scaling):
+        lines += ["", f"loads    the ripple at the sleeper-passing frequency, scaled by each wheel's load "
+                      f"against one amplitude for all: dBIC {scaling:.1f} (< -{MIN_DELTA_BIC:g}: sleepers, "
+                      f"> {MIN_DELTA_BIC:g}: track grid)"]
     lines += ["", f"verdict  {d.verdict}"]
     lines += [f"note     {f.cause}: {n}" for f in d.findings for n in f.notes]
     lines += [f"cost     {d.seconds:.1f} s",
