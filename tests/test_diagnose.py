@@ -251,6 +251,19 @@ def test_a_sleeper_ripple_that_a_ringing_fits_as_well_is_named_discrete_supports
     assert sleepers.parameters["spacing_m"] == pytest.approx(truth["spacing_m"], rel=0.1)
 
 
+def test_a_track_grid_ringing_is_not_taken_for_a_shallow_void():
+    # dev seed 19: a locomotive and a coach at 33 m/s over a track grid at
+    # 25 Hz. With the passage's timing held at the static line's, the ringing
+    # packets left a mismatch that a 0.5 mm "void" 1.1 m long reshaped better
+    # (named void_zone); refitted with the ringing, the timing takes it back
+    d, truth = diagnosed("track_grid_resonance", 19)
+    ring = d.finding("track_grid_resonance")
+    assert d.verdict == "track_grid_resonance"
+    assert d.finding("void_zone").beats["track_grid_resonance"] > -10.0
+    assert ring.parameters["frequency_hz"] == pytest.approx(truth["frequency_hz"], rel=0.25)
+    assert ring.parameters["speed_m_s"] == pytest.approx(truth["speed_m_s"], rel=0.005)
+
+
 def test_the_table_counts_each_cause_against_its_own_threshold():
     from trackid.diagnose_table import below_noise, summarise
 

@@ -611,8 +611,7 @@ EXTENSIONS = {
                                polish=3, min_explained=MIN_EXPLAINED_SLEEPERS),
     "track_grid_resonance": Model("track_grid_resonance", ("frequency_hz", "decay_s"),
                                   _resonance_start, ((15.0, 200.0), (0.003, 0.2)),
-                                  _resonance_design, coefficients=("cos_mm", "sin_mm"),
-                                  kinematics=False),
+                                  _resonance_design, coefficients=("cos_mm", "sin_mm")),
 }
 
 #: The sleepers' ripple at one amplitude for every wheel, whatever its load:
