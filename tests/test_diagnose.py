@@ -128,14 +128,24 @@ def test_each_extension_is_named_above_its_own_threshold():
 
 
 def test_a_small_stiffening_is_named():
-    # the loaded and the empty wagon's basins differ by 0.31 noise levels of
+    # the power car's and the coach's basins differ by 0.31 noise levels of
     # RMS, which the 0.4 of the dynamic extensions left unnamed
-    d, truth = diagnosed("nonlinear_foundation", 23)
+    d, truth = diagnosed("nonlinear_foundation", 42)
     f = d.finding("nonlinear_foundation")
     assert 0.2 * d.noise_mm < f.explained_mm < 0.4 * d.noise_mm
     assert d.verdict == "nonlinear_foundation"
     assert f.parameters["stiffening_ratio"] == pytest.approx(truth["stiffening_ratio"], rel=0.35)
     assert f.parameters["engage_mm"] == pytest.approx(truth["engage_mm"], rel=0.15)
+
+
+def test_a_stiffening_foundation_does_not_ring():
+    # at 44 m/s; with the stiffening over 12 m about the sensor, the wheels
+    # crossing the zone's ends set the rail ringing (0.78 noise levels, named
+    # track_grid_resonance); along the whole rail there is no transition
+    d, truth = diagnosed("nonlinear_foundation", 34)
+    assert truth["speed_m_s"] > 40.0
+    assert not is_candidate(d.finding("track_grid_resonance"), d.noise_mm)
+    assert d.verdict == "nonlinear_foundation"
 
 
 def test_a_void_of_no_depth_is_no_finding():

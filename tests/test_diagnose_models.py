@@ -8,7 +8,7 @@ from trackid import elastic
 from trackid.diagnose import damped_columns, elastic_columns, void_columns
 from trackid.dynamics import OneBeamTrack, void_zone
 from trackid.dynamics.discrete import (DISCRETE_TRACK_PARAMETERS, DiscreteSupportTrack,
-                                       sleeper_forces_static)
+                                       StiffeningFoundationTrack, sleeper_forces_static)
 from trackid.dynamics.integrate import static_deflection
 from trackid.params import TRACK_PARAMETERS
 
@@ -46,6 +46,24 @@ def test_sleeper_force_next_to_voided_sleepers_rises_with_their_number():
                                           loads_N=[100e3])
         peak.append(force.max())
     assert np.all(np.diff(peak) > 0), peak
+
+
+def test_stiffening_foundation_engages_along_the_whole_rail_unless_given_a_zone():
+    base = OneBeamTrack.from_parameters(TRACK_PARAMETERS["paper-table1"])
+    k = base.foundation.modulus_at(0.0)
+    everywhere = StiffeningFoundationTrack(base, k, 0.3e-3)
+    d = everywhere.discretise(core_m=(-10, 10), dx_m=0.05, absorbing_length_m=2.0)
+    assert np.array_equal(d.support_dof, d.rail_dof)
+    zone = StiffeningFoundationTrack(base, k, 0.3e-3, (-6.0, 6.0)).discretise(
+        core_m=(-10, 10), dx_m=0.05, absorbing_length_m=2.0)
+    assert np.all(np.abs(zone.x_rail[zone.support_dof]) <= 6.0)
+    # a load far from any zone end: the basin lies between the linear
+    # foundation's and one stiffened by the whole extra modulus
+    u = static_deflection(d, load_x_m=[4.0], loads_N=[100e3])
+    L = base.characteristic_length_m()
+    soft = elastic.peak_deflection(100e3, base.ei, L)
+    stiff = elastic.peak_deflection(100e3, base.ei, L / 2 ** 0.25)
+    assert stiff < u.max() < soft and u.max() > 0.3e-3
 
 
 def test_damped_line_is_the_elastic_line_without_damping_at_low_speed():

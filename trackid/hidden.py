@@ -20,7 +20,9 @@ reveals) unless the hidden cause is ``foundation_damping``. The causes:
     a heavy vehicle and a light one (0.25-0.7 of its loads: an empty and a
     loaded wagon, a coach behind a locomotive) on a foundation that stiffens
     by 0.5-2 times its modulus (ballast once seated) beyond 0.3-0.6 of the
-    heavy wheel's static deflection, over 12 m about the sensor.
+    heavy wheel's static deflection, along the whole rail (over a zone, the
+    wheels crossing its ends set the rail ringing: a stiffness transition,
+    another effect than the one hidden).
 ``discrete_supports``
     the two-layer track at sleeper spacing 0.55-0.75 m, pads 60-300 MN/m.
 ``track_grid_resonance``
@@ -133,8 +135,7 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05):
         loads = np.where(train.axle_vehicle == 0, 1.0, rng.uniform(0.25, 0.7)) * loads
         z_heavy = float(elastic.peak_deflection(loads.max(), EI_UIC60, L))
         ratio, share = rng.uniform(0.5, 2.0), rng.uniform(0.3, 0.6)
-        track = StiffeningFoundationTrack(track, ratio * p["foundation_modulus"], share * z_heavy,
-                                          (-6.0, 6.0))
+        track = StiffeningFoundationTrack(track, ratio * p["foundation_modulus"], share * z_heavy)
         truth.update(stiffening_ratio=ratio, engage_mm=share * z_heavy * 1e3)
     elif cause == "speed_change":
         accel = rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 1.0)

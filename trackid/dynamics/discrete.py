@@ -17,7 +17,8 @@ ground (a diagonal C), and pad dashpots between rail and sleeper are not
 diagonal. The ballast dashpots are to ground and carry the track's damping.
 
 :class:`StiffeningFoundationTrack` is the one-beam model with the same
-stiffening law on its continuous foundation near the sensors.
+stiffening law on its continuous foundation, along the whole rail or over a
+zone.
 
 References
 ----------
@@ -215,10 +216,11 @@ def sleeper_forces_static(track, discrete, *, load_x_m, loads_N):
 
 @dataclass(frozen=True)
 class StiffeningFoundationTrack:
-    """The one-beam track whose foundation stiffens with compression near the sensors.
+    """The one-beam track whose foundation stiffens with compression.
 
     Beyond ``depth_m`` of deflection a second foundation modulus
-    ``extra_modulus`` engages (a bilinear stiffening law), over ``zone_m``.
+    ``extra_modulus`` engages (a bilinear stiffening law), over ``zone_m``
+    or along the whole modelled rail.
 
     Parameters
     ----------
@@ -227,14 +229,17 @@ class StiffeningFoundationTrack:
         Added foundation modulus [N/m^2].
     depth_m : float
         Deflection at which it engages [m].
-    zone_m : tuple of float
-        (start, end) of the stiffening foundation [m].
+    zone_m : tuple of float, optional
+        (start, end) of the stiffening foundation [m]; None (default): the
+        whole rail. At a zone's ends the support's stiffness jumps, and a
+        wheel crossing them at 40 m/s sets the rail ringing (a transition,
+        not the stiffening).
     """
 
     base: OneBeamTrack
     extra_modulus: float
     depth_m: float
-    zone_m: tuple
+    zone_m: tuple = None
 
     def characteristic_length_m(self, x=0.0):
         return self.base.characteristic_length_m(x)
@@ -248,7 +253,8 @@ class StiffeningFoundationTrack:
         if d.support_dof.size:
             raise ValueError("a stiffening foundation is not combined with voids here")
         x = d.x_rail
-        nodes = np.flatnonzero((x >= self.zone_m[0]) & (x <= self.zone_m[1]))
+        lo, hi = (-np.inf, np.inf) if self.zone_m is None else self.zone_m
+        nodes = np.flatnonzero((x >= lo) & (x <= hi))
         h = beam.tributary_lengths(x.size, d.dx)[nodes]
         return replace(d, support_dof=d.rail_dof[nodes], support_stiffness=self.extra_modulus * h,
                        support_damping=np.zeros(nodes.size),
