@@ -277,19 +277,27 @@ def test_a_track_grid_ringing_is_not_taken_for_a_shallow_void():
 def test_the_table_counts_each_cause_against_its_own_threshold():
     from trackid.diagnose_table import below_noise, summarise
 
-    def case(cause, verdict, effect, found=None, truth=None):
+    def case(cause, verdict, effect, found=None, truth=None, se=None):
         # a base fit whose RMS exceeds the noise (0.01 mm) by ``effect`` noise levels in quadrature
         return {"cause": cause, "noise": "5um", "verdict": verdict, "noise_mm": 0.01,
                 "base_rms_mm": 0.01 * np.sqrt(1 + effect ** 2), "found": found or {},
-                "truth": truth or {}, "diagnose_s": 1.0}
+                "truth": truth or {}, "diagnose_s": 1.0, "found_se": se or {}}
 
     assert not below_noise(case("nonlinear_foundation", "none", 0.3))     # its threshold is 0.2
     assert below_noise(case("foundation_damping", "none", 0.3))           # its threshold is 0.4
     cases = [case("nonlinear_foundation", "nonlinear_foundation", 1.0,
-                  {"stiffening_ratio": 1.1}, {"stiffening_ratio": 1.0}),
+                  {"stiffening_ratio": 1.1}, {"stiffening_ratio": 1.0}, {"stiffening_ratio": 0.04}),
              case("nonlinear_foundation", "none", 0.1), case("nonlinear_foundation", "void_zone", 0.5),
-             case("clean", "none", 0.0)]
+             case("clean", "none", 0.0),
+             # the drift is reported as P1, half the change across the passage (SE too)
+             case("baseline_drift", "baseline_drift", 1.0, {"drift_P1_mm": 0.011},
+                  {"drift_across_passage_mm": 0.02}, {"drift_P1_mm": 0.0006}),
+             case("baseline_drift", "baseline_drift", 1.0, {"drift_P1_mm": 0.011},
+                  {"drift_across_passage_mm": 0.02}, {"drift_P1_mm": 0.0004})]
     rows = summarise(cases).splitlines()
-    # one of three named, r 10 % off, a tie of wrong verdicts named alphabetically, one below 0.2
-    assert "| nonlinear_foundation | 5um | 3 | 1/3 (33 %) | 10 % | none | 1 |" in rows
-    assert "| clean (false discoveries) | 5um | 1 | 1/1 (100 %) | - | - | - |" in rows
+    # one of three named, r 10 % off and 2.5 SE, a tie of wrong verdicts named
+    # alphabetically, one below 0.2
+    assert "| nonlinear_foundation | 5um | 3 | 1/3 (33 %) | 10 % | 0/1 | none | 1 |" in rows
+    assert "| clean (false discoveries) | 5um | 1 | 1/1 (100 %) | - | - | - | - |" in rows
+    # 0.002 mm off: within 2 SE of 0.0012 mm, not of 0.0008 mm
+    assert "| baseline_drift | 5um | 2 | 2/2 (100 %) | 10 % | 1/2 | - | 0 |" in rows

@@ -6,7 +6,9 @@ per hidden cause (and clean ones) at each noise level of
 (seeds ``--first-seed`` onward: the README's table starts at 100, the
 diagnosis was developed on seeds below 100), diagnoses each, and prints the
 table kept in the README: share of correct verdicts, the median relative
-error of the cause's main parameter over the correctly diagnosed cases, and
+error of the cause's main parameter over the correctly diagnosed cases, the
+share of those whose truth lies within two of the reported standard errors
+(95 % where the errors were the noise's alone and the model were right), and
 how many records hide an effect too small for the verdict to name: the base
 fit's RMS exceeds the noise, in quadrature (sqrt(rms^2 - noise^2)), by less
 than the cause's extension must explain (``Model.min_explained`` noise
@@ -53,7 +55,8 @@ def run_case(cause, seed, noise):
         out.update(verdict="error", error=f"{type(e).__name__}: {e}")
         return out
     out.update(verdict=d.verdict, diagnose_s=d.seconds, noise_mm=d.noise_mm, base_rms_mm=d.base.rms_mm,
-               found=d.finding(cause).parameters if cause != "clean" else {})
+               found=d.finding(cause).parameters if cause != "clean" else {},
+               found_se=d.finding(cause).se if cause != "clean" else {})
     return out
 
 
@@ -62,14 +65,28 @@ def is_lower_bound(case):
     return case["verdict"] == case["cause"] == "void_zone" and "z_void_lower_bound_mm" in case["found"]
 
 
-def relative_error(case):
-    """|found - truth| / |truth| of the cause's main parameter, or None (also for a lower bound)."""
+def parameter_error(case):
+    """(|found - truth|, the reported standard error) of the cause's main parameter,
+    or None where the verdict is wrong or the depth is a lower bound."""
     spec = MAIN_PARAMETER.get(case["cause"])
     if spec is None or case["verdict"] != case["cause"] or is_lower_bound(case):
         return None
     name, truth_name, scale = spec
-    truth = case["truth"][truth_name]
-    return abs(scale * case["found"][name] - truth) / max(abs(truth), 1e-12)
+    se = case.get("found_se", {}).get(name)
+    return (abs(scale * case["found"][name] - case["truth"][truth_name]),
+            float("nan") if se is None else scale * se)
+
+
+def relative_error(case):
+    """|found - truth| / |truth| of the cause's main parameter, or None (also for a lower bound)."""
+    err = parameter_error(case)
+    return None if err is None else err[0] / max(abs(case["truth"][MAIN_PARAMETER[case["cause"]][1]]), 1e-12)
+
+
+def within_two_se(case):
+    """The truth lies within two reported standard errors; None where not known."""
+    err = parameter_error(case)
+    return None if err is None or not np.isfinite(err[1]) else bool(err[0] <= 2 * err[1])
 
 
 def below_noise(case):
@@ -84,7 +101,8 @@ def below_noise(case):
 def summarise(cases):
     """The README table (markdown) from logged cases."""
     rows = ["| hidden cause | noise | cases | correct verdict | median parameter error | "
-            "most frequent wrong verdict | effect below the threshold |", "|---|---|---|---|---|---|---|"]
+            "truth within 2 SE | most frequent wrong verdict | effect below the threshold |",
+            "|---|---|---|---|---|---|---|---|"]
     for noise in NOISE_LEVELS:
         for cause in HIDDEN:
             sel = [c for c in cases if c["cause"] == cause and c["noise"] == noise]
@@ -97,10 +115,12 @@ def summarise(cases):
             # ties named in alphabetical order (a set's order changes from run to run)
             common = max(sorted(set(wrong)), key=wrong.count) if wrong else "-"
             err = f"{100 * np.median(errs):.0f} %" if errs else "-"
+            covered = [w for w in map(within_two_se, sel) if w is not None]
+            cover = f"{sum(covered)}/{len(covered)}" if covered else "-"
             label = "clean (false discoveries)" if cause == "clean" else cause
             hidden = "-" if cause == "clean" else str(sum(map(below_noise, sel)))
             rows.append(f"| {label} | {noise} | {len(sel)} | {ok}/{len(sel)} "
-                        f"({100 * ok / len(sel):.0f} %) | {err} | {common} | {hidden} |")
+                        f"({100 * ok / len(sel):.0f} %) | {err} | {cover} | {common} | {hidden} |")
     for noise in NOISE_LEVELS:
         bounds = [c for c in cases if c["noise"] == noise and is_lower_bound(c)]
         if bounds:
