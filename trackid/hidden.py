@@ -49,7 +49,7 @@ the sleepers out) the correct verdict of a cautious diagnosis is ``none``.
 Below the threshold of the cause's extension (``Model.min_explained``: 0.2
 noise levels for the stiffening, 0.3 for the sleepers, 0.4 for damping) in
 the README's 50-case table (seeds 100-149): 16 of 50 stiffening, 6 of 50
-discrete-support and 4 of 50 damped records at 5 um; 28, 26 and 19 at
+discrete-support and 4 of 50 damped records at 5 um; 27, 26 and 19 at
 15 um. The ranges are kept
 as they are met on track rather than narrowed to the detectable part; the
 table counts these records as misses.
