@@ -54,9 +54,9 @@ def run_case(cause, seed, noise):
     except Exception as e:          # a refused record is a wrong verdict, logged
         out.update(verdict="error", error=f"{type(e).__name__}: {e}")
         return out
+    f = d.finding(cause) if cause != "clean" else None
     out.update(verdict=d.verdict, diagnose_s=d.seconds, noise_mm=d.noise_mm, base_rms_mm=d.base.rms_mm,
-               found=d.finding(cause).parameters if cause != "clean" else {},
-               found_se=d.finding(cause).se if cause != "clean" else {})
+               found=f.parameters if f else {}, found_se=f.se if f else {})
     return out
 
 
@@ -65,28 +65,29 @@ def is_lower_bound(case):
     return case["verdict"] == case["cause"] == "void_zone" and "z_void_lower_bound_mm" in case["found"]
 
 
-def parameter_error(case):
-    """(|found - truth|, the reported standard error) of the cause's main parameter,
-    or None where the verdict is wrong or the depth is a lower bound."""
+def main_parameter(case):
+    """(found, truth, reported standard error) of the cause's main parameter,
+    in the truth's terms; None where the verdict is wrong or the depth is a
+    lower bound. The standard error is NaN where the log has none."""
     spec = MAIN_PARAMETER.get(case["cause"])
     if spec is None or case["verdict"] != case["cause"] or is_lower_bound(case):
         return None
     name, truth_name, scale = spec
     se = case.get("found_se", {}).get(name)
-    return (abs(scale * case["found"][name] - case["truth"][truth_name]),
+    return (scale * case["found"][name], case["truth"][truth_name],
             float("nan") if se is None else scale * se)
 
 
 def relative_error(case):
     """|found - truth| / |truth| of the cause's main parameter, or None (also for a lower bound)."""
-    err = parameter_error(case)
-    return None if err is None else err[0] / max(abs(case["truth"][MAIN_PARAMETER[case["cause"]][1]]), 1e-12)
+    p = main_parameter(case)
+    return None if p is None else abs(p[0] - p[1]) / max(abs(p[1]), 1e-12)
 
 
 def within_two_se(case):
     """The truth lies within two reported standard errors; None where not known."""
-    err = parameter_error(case)
-    return None if err is None or not np.isfinite(err[1]) else bool(err[0] <= 2 * err[1])
+    p = main_parameter(case)
+    return None if p is None or not np.isfinite(p[2]) else bool(abs(p[0] - p[1]) <= 2 * p[2])
 
 
 def below_noise(case):
