@@ -8,6 +8,7 @@ cases are in ``python -m trackid.diagnose_table`` (README).
 import argparse
 import json
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +19,8 @@ from trackid.diagnose import (Finding, _bounded_loads, diagnose, format_diagnosi
                               verdict)
 from trackid.hidden import hidden_cause_record
 from trackid.identify import fit_record
+from trackid.passage import noise_level
+from trackid.record import RecordError
 
 #: Hidden cause, seed, the parameter compared and its relative tolerance.
 CASES = [
@@ -87,6 +90,62 @@ def test_cli_writes_the_diagnose_schema(tmp_path, capsys):
     # the speed change must explain a fifth of the noise, the drift too
     assert all(f["explained_threshold_mm"] == pytest.approx(0.2 * doc["noise_mm"])
                for f in doc["findings"])
+
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "data" / "examples"
+
+
+@pytest.fixture(scope="module")
+def two_sensor_fit():
+    """The joint fit of the bundled example: a sensor 9 m before the void and one over it."""
+    from trackid.io import read_record
+    from trackid.trains import load_train
+
+    record = read_record(EXAMPLES / "domino_two_sensors.csv")
+    truth = json.loads((EXAMPLES / "domino_two_sensors.truth.json").read_text())
+    return record, fit_record(record, load_train(truth["train"])), truth
+
+
+def test_each_sensor_of_a_joint_fit_is_diagnosed_at_its_own_position(two_sensor_fit):
+    """The reference sensor sits at x = -9 m: its axles pass 0.26 s before those
+    at x = 0, so its quiet lead-in, its basins and the shift's bounds are its own.
+    Read at x = 0, its 'lead-in' held the first basins (noise 0.115 mm, 11 times the
+    sensor's) and the base fitted the quiet samples between them."""
+    record, fit, truth = two_sensor_fit
+    ref = diagnose(fit, channel="ref", holdout=False)
+    assert ref.channel == "ref"
+    sensor_noise_mm = noise_level(record.channels["ref"]) * 1e3
+    assert 0.8 < ref.noise_mm / sensor_noise_mm < 1.3
+    assert ref.base.rms_mm < 1.3 * ref.noise_mm
+    # the simulated track's damping (0.25 MN s/m^2) is in the record and is found
+    damping = truth["channels"]["ref"]["foundation_damping_MN_s_per_m2"]
+    assert ref.verdict == "foundation_damping"
+    assert ref.finding("foundation_damping").parameters["damping_MN_s_per_m2"] == pytest.approx(
+        damping, rel=0.15)
+    void = diagnose(fit, channel="void", causes=("foundation_damping", "void_zone"), holdout=False)
+    assert void.verdict == "void_zone"
+    assert void.finding("void_zone").parameters["z_void_mm"] == pytest.approx(
+        truth["channels"]["void"]["void"]["depth_mm"], rel=0.15)
+    with pytest.raises(RecordError, match="no channel 'left'.*ref, void"):
+        diagnose(fit, channel="left")
+
+
+def test_cli_diagnoses_every_channel_of_a_record(tmp_path, capsys):
+    parser = argparse.ArgumentParser(prog="trackid")
+    diagnose_cli.add_command(parser.add_subparsers(dest="command"))
+    out = tmp_path / "diag.png"
+    args = parser.parse_args(["diagnose", str(EXAMPLES / "domino_two_sensors.csv"), "--json",
+                              str(tmp_path / "d.json"), "--plot", str(out), "--no-holdout",
+                              "--causes", "speed_change,baseline_drift"])
+    assert args.func(args) == 0
+    printed = capsys.readouterr().out
+    doc = json.loads((tmp_path / "d.json").read_text())
+    assert [d["channel"] for d in doc] == ["ref", "void"]
+    assert all(d["schema"] == "trackid.diagnose/1" for d in doc)
+    assert "[channel ref]" in printed and "[channel void]" in printed
+    for name in ("diag-ref.png", "diag-void.png"):
+        assert (tmp_path / name).stat().st_size > 10_000 and f"wrote {tmp_path / name}" in printed
+    assert not out.exists()
 
 
 def _train_toml(train):

@@ -115,7 +115,9 @@ def cmd_fit(args):
 
 def emit(args, doc, show, plot):
     """Print the table (``show``) or the JSON ``doc``, write ``--json PATH``
-    and ``--plot PATH``; with ``--json`` alone stdout carries only the JSON."""
+    and ``--plot PATH``; with ``--json`` alone stdout carries only the JSON.
+    ``plot(path)`` may return the list of files it wrote (one figure per
+    channel); otherwise it wrote ``path``."""
     if args.json == "-":
         print(json.dumps(doc, indent=2, default=_json_default))
     else:
@@ -125,8 +127,9 @@ def emit(args, doc, show, plot):
                 json.dump(doc, fh, indent=2, default=_json_default)
             print(f"wrote {args.json}")
     if args.plot:
-        plot(args.plot)
-        print(f"wrote {args.plot}", file=sys.stderr if args.json == "-" else sys.stdout)
+        written = plot(args.plot)
+        for path in written if isinstance(written, list) else [args.plot]:
+            print(f"wrote {path}", file=sys.stderr if args.json == "-" else sys.stdout)
     return 0
 
 

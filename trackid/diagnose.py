@@ -78,7 +78,7 @@ from .dynamics import steady_state_deflection
 from .params import TRACK_PARAMETERS
 from .identify import MAX_LOAD_TO_NOMINAL
 from .passage import noise_level
-from .record import finite_or_none
+from .record import RecordError, finite_or_none
 
 #: Samples within this distance of an axle enter the diagnosis [m].
 ANALYSIS_MARGIN_M = 3.0
@@ -138,7 +138,9 @@ class Context:
     ei : float
         Rail bending stiffness [N m^2].
     start : dict
-        Start values: ``L_m``, ``shift_s``, ``speed_m_s``, ``loads_kN`` (passage order).
+        Start values: ``L_m``, ``shift_s``, ``speed_m_s``, ``loads_kN`` (passage order);
+        ``sensor_shift_s``, the time shift of the sensor's position (zero at x = 0) [s],
+        about which the shift is bounded.
     span_s : tuple
         (first, last) axle passing time [s], for the drift polynomials.
     sampling_rate_hz : float
@@ -189,12 +191,17 @@ class Context:
         return self.offsets_m[None, :] - s[:, None]
 
 
-def context_from_fit(fit, *, margin_m=ANALYSIS_MARGIN_M, sample_spacing_m=ANALYSIS_SPACING_M):
-    """The analysis samples of a fitted record and the base model's start values.
+def context_from_fit(fit, *, channel=None, margin_m=ANALYSIS_MARGIN_M,
+                     sample_spacing_m=ANALYSIS_SPACING_M):
+    """The analysis samples of one channel of a fitted record and the base model's start values.
 
     Parameters
     ----------
     fit : trackid.identify.FitResult
+    channel : str, optional
+        The channel to analyse (default the fit's first). In a joint fit of
+        several sensors the passage refers to x = 0: the channel's axle times
+        and positions are taken at its own sensor position.
     margin_m : float
         Samples within this distance of an axle are analysed [m].
     sample_spacing_m : float
@@ -203,27 +210,40 @@ def context_from_fit(fit, *, margin_m=ANALYSIS_MARGIN_M, sample_spacing_m=ANALYS
         a fast one's, which bounds the cost.
     """
     p = fit.passage
-    t, z = fit.time_s, fit.measured_m
-    rel = p.relative_positions(t)
+    c = fit_channel(fit, channel)
+    t, z = fit.time_s, c.measured_m
+    rel = p.relative_positions(t, c.sensor_x_m)
     d = np.abs(rel)
     nearest = np.argmin(d, axis=1)
     fs = float(1.0 / np.median(np.diff(t)))
     step = max(1, int(np.ceil(sample_spacing_m * fs / p.speed_m_s)))
     rows = np.isfinite(z) & (d[np.arange(len(t)), nearest] <= margin_m) & (np.arange(len(t)) % step == 0)
     bogie = _bogie_index(p.offsets_m)
-    times = p.axle_times()
+    times = p.axle_times(c.sensor_x_m)
     # constant-speed start: the straight line through the axle passes
     v, t0 = np.polyfit(times - p.t_ref_s, p.offsets_m, 1)
     by_index = {a.index: a for a in fit.axles}
     axles = [by_index[int(i)] for i in p.axle_order]
     nominal = np.array([a.nominal_wheel_load_N * 1e-3 for a in axles])
     upper = np.where(np.isfinite(nominal), MAX_LOAD_TO_NOMINAL * nominal, np.inf)
-    start = {"L_m": fit.summary.L_m, "shift_s": -t0 / v, "speed_m_s": v,
+    start = {"L_m": c.summary.L_m, "shift_s": -t0 / v, "speed_m_s": v,
+             "sensor_shift_s": c.sensor_x_m / v,
              "loads_kN": np.minimum([a.wheel_load_N * 1e-3 for a in axles], upper)}
     noise, rho = noise_model(t, z, rel, lag=step, fallback_m=noise_level(z))
     return Context(t[rows], z[rows] * 1e3, p.t_ref_s, p.offsets_m.copy(),
                    bogie[nearest[rows]] % 2, noise * 1e3, rho, fit.ei, start,
                    (float(times.min()), float(times.max())), fs, nearest[rows], upper)
+
+
+def fit_channel(fit, name=None):
+    """The :class:`trackid.identify.ChannelFit` of channel ``name`` (default the fit's first)."""
+    if name is None:
+        return fit.channels[0]
+    for c in fit.channels:
+        if c.name == name:
+            return c
+    raise RecordError(f"{fit.record}: no channel {name!r} in the fit; it has "
+                      f"{', '.join(c.name for c in fit.channels)}")
 
 
 def _bogie_index(offsets_m, max_spacing_m=3.5):
@@ -742,8 +762,9 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
     # a static line fitted to a lagging (damped) record can take each axle for
     # its neighbour: the shift may move by one axle spacing
     hop = float(np.min(np.diff(ctx.offsets_m)[np.diff(ctx.offsets_m) > 0])) / v
-    lo = np.array([0.25, -0.05 - hop, 0.9 * v] + [b[0] for b in model.bounds])
-    hi = np.array([4.0, 0.05 + hop, 1.1 * v] + [b[1] for b in model.bounds])
+    # the shift about the time the train takes to reach the sensor from x = 0
+    lo = np.array([0.25, s["sensor_shift_s"] - 0.05 - hop, 0.9 * v] + [b[0] for b in model.bounds])
+    hi = np.array([4.0, s["sensor_shift_s"] + 0.05 + hop, 1.1 * v] + [b[1] for b in model.bounds])
     free = np.ones(lo.size, bool)
     free[1:3] = model.kinematics
     shifts = [base[1]] + ([base[1] - hop, base[1] + hop] if base_theta is None and theta0 is None else [])
@@ -1033,13 +1054,15 @@ class Diagnosis:
                 "residual_analysis": self.residuals, "seconds": self.seconds}
 
 
-def diagnose(fit, *, causes=CAUSES, holdout=True):
-    """Diagnose a fitted record: fit every extension, measure its gain, name the cause.
+def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True):
+    """Diagnose one channel of a fitted record: fit every extension, measure its gain, name the cause.
 
     Parameters
     ----------
     fit : trackid.identify.FitResult
         The base fit of Eq. (10).
+    channel : str, optional
+        The channel to diagnose (default the fit's first).
     causes : sequence of str
         Cause ids to try (default all of DESIGN.md section 4).
     holdout : bool
@@ -1051,7 +1074,7 @@ def diagnose(fit, *, causes=CAUSES, holdout=True):
     Diagnosis
     """
     t_start = time.perf_counter()
-    ctx = context_from_fit(fit)
+    ctx = context_from_fit(fit, channel=channel)
     base = fit_model(BASE, ctx)
     r_base = ctx.z_mm - base.prediction_mm
     nan = float("nan")
@@ -1091,7 +1114,7 @@ def diagnose(fit, *, causes=CAUSES, holdout=True):
             ho = holdout_rms(EXTENSIONS[f.cause], ctx, fits[f.cause])
             findings[i] = replace(f, holdout_rms_before_mm=ho_base, holdout_rms_after_mm=ho,
                                   seconds=f.seconds + time.perf_counter() - t0)
-    return Diagnosis(fit.record, fit.channel, base, tuple(findings),
+    return Diagnosis(fit.record, fit_channel(fit, channel).name, base, tuple(findings),
                      verdict(findings, ctx.noise_mm), ctx.noise_mm, ctx, fits,
                      residual_analysis(ctx, base), time.perf_counter() - t_start)
 

@@ -4,6 +4,7 @@ Registered by :func:`add_command` on the ``trackid`` command's sub-parsers;
 the command only parses arguments and calls :mod:`trackid.diagnose`.
 """
 import sys
+from pathlib import Path
 
 
 def cmd_diagnose(args):
@@ -22,11 +23,32 @@ def cmd_diagnose(args):
     if unknown:
         raise SystemExit(f"trackid diagnose: unknown cause(s) {', '.join(unknown)}; "
                          f"expected some of {', '.join(CAUSES)}")
-    print("fitting Eq. (10) and its extensions ...", file=sys.stderr)
+    print("fitting Eq. (10) ...", file=sys.stderr)
     fit = fit_record(record, train, channel=args.channel, speed_m_s=args.speed)
-    d = diagnose(fit, causes=causes, holdout=not args.no_holdout)
-    return emit(args, d.to_dict(), lambda: print(format_diagnosis(d)),
-                lambda path: plot_diagnosis(d, path))
+    # every sensor of a joint fit is diagnosed: each sees its own stretch of track
+    names = [c.name for c in fit.channels]
+    found = []
+    for name in names:
+        print(f"channel {name}: fitting the extensions ...", file=sys.stderr)
+        found.append(diagnose(fit, channel=name, causes=causes, holdout=not args.no_holdout))
+    doc = found[0].to_dict() if len(found) == 1 else [d.to_dict() for d in found]
+
+    def plot(path):
+        paths = [channel_path(path, d.channel, len(found)) for d in found]
+        for d, where in zip(found, paths):
+            plot_diagnosis(d, where)
+        return paths
+
+    return emit(args, doc, lambda: print("\n\n".join(map(format_diagnosis, found))), plot)
+
+
+def channel_path(path, channel, n_channels):
+    """``path`` for one channel's figure: unchanged for one channel, else
+    with ``-CHANNEL`` before the suffix (``diag.png`` -> ``diag-void.png``)."""
+    if n_channels == 1:
+        return path
+    path = Path(path)
+    return str(path.with_name(f"{path.stem}-{channel}{path.suffix}"))
 
 
 def add_command(subparsers):
