@@ -106,6 +106,29 @@ def test_verify_reports_a_small_residual_for_a_consistent_record(tmp_path, capsy
     assert doc["track"]["void"] is None
 
 
+def test_verify_simulates_each_sensor_of_a_record_at_its_own_position(tmp_path, capsys):
+    """The bundled two-sensor example: a reference sensor 9 m before x = 0 and
+    one over a void. Simulated at x = 0, the reference sensor's comparison left
+    0.22 mm (its basins against a passage 0.26 s later); at its own position
+    the forward model reproduces it as it does the one-sensor reference record."""
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[1] / "data" / "examples" / "domino_two_sensors.csv"
+    plot = tmp_path / "v.png"
+    assert main(["verify", str(example), "--json", str(tmp_path / "v.json"),
+                 "--plot", str(plot)]) == 0
+    printed = capsys.readouterr().out
+    ref, void = json.loads((tmp_path / "v.json").read_text())
+    assert (ref["channel"], void["channel"]) == ("ref", "void")
+    assert ref["schema"] == void["schema"] == "trackid.verify/1"
+    assert ref["rms_residual_mm"] < 0.02
+    # the static fit's L and z_void of the voided sensor do not make a void's
+    # dynamics: what the simulation gets wrong there is for trackid diagnose
+    assert void["rms_residual_mm"] > 10 * ref["rms_residual_mm"]
+    assert "[channel ref]" in printed and "[channel void]" in printed
+    assert all((tmp_path / f"v-{c}.png").stat().st_size > 10_000 for c in ("ref", "void"))
+
+
 def test_wheel_bounce_on_a_rough_track_still_gives_the_passage(catalogue):
     """Hertz contact on a US level-4 profile: the wheels bounce and split each
     basin into several peaks; the passage must still be found (by heavier

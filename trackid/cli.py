@@ -3,6 +3,7 @@ import argparse
 import json
 import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -217,14 +218,42 @@ def cmd_simulate(args):
 
 
 def cmd_verify(args):
-    from .verify import plot_verify, verify_record
+    from .identify import fit_record
+    from .verify import plot_verify, verify_fit
 
     record, train = _record_and_train(args)
-    print("fitting Eq. (10) and running the forward model ...", file=sys.stderr)
-    res = verify_record(record, train, channel=args.channel, params=args.params,
-                        void_length_m=args.void_length, speed_m_s=args.speed)
-    return emit(args, res.to_dict(), lambda: print(format_verify(res, args.params)),
-                lambda path: plot_verify(res, path))
+    print("fitting Eq. (10) ...", file=sys.stderr)
+    fit = fit_record(record, train, channel=args.channel, speed_m_s=args.speed)
+    results = []
+    for c in fit.channels:
+        print(f"channel {c.name}: running the forward model ...", file=sys.stderr)
+        results.append(verify_fit(fit, train, channel=c.name, params=args.params,
+                                  void_length_m=args.void_length))
+    return emit_channels(args, results, lambda res: format_verify(res, args.params), plot_verify)
+
+
+def emit_channels(args, results, show, plot):
+    """:func:`emit` for one result per channel (each has ``channel`` and ``to_dict``):
+    one channel as one document, several as a list of documents, the tables
+    one after the other, one figure per channel (:func:`channel_path`)."""
+    doc = results[0].to_dict() if len(results) == 1 else [r.to_dict() for r in results]
+
+    def plot_each(path):
+        paths = [channel_path(path, r.channel, len(results)) for r in results]
+        for r, where in zip(results, paths):
+            plot(r, where)
+        return paths
+
+    return emit(args, doc, lambda: print("\n\n".join(map(show, results))), plot_each)
+
+
+def channel_path(path, channel, n_channels):
+    """``path`` for one channel's figure: unchanged for one channel, else
+    with ``-CHANNEL`` before the suffix (``diag.png`` -> ``diag-void.png``)."""
+    if n_channels == 1:
+        return path
+    path = Path(path)
+    return str(path.with_name(f"{path.stem}-{channel}{path.suffix}"))
 
 
 def cmd_void(args):
@@ -256,15 +285,15 @@ def format_verify(res, params):
     doc = res.to_dict()
     t_peak, r_peak = res.peak_residual
     tr = doc["track"]
-    lines = [f"record   {res.fit.record}  [channel {res.fit.channel}]",
+    lines = [f"record   {res.fit.record}  [channel {res.channel}]",
              f"model    one-beam, Eq. (1)-(6): k = {tr['foundation_modulus_MN_per_m2']:.1f} MN/m2 "
-             f"(from the fitted L = {res.fit.summary.L_m:.3f} m), "
+             f"(from the fitted L = {res.fit.channel_fit(res.channel).summary.L_m:.3f} m), "
              f"eta = {tr['foundation_damping_MN_s_per_m2']:.3f} MN s/m2, "
              f"m = {tr['mass_per_length_kg_per_m']:.0f} kg/m ({params})"]
     if tr["void"]:
         v = tr["void"]
-        lines.append(f"void     {v['depth_mm']:.2f} mm deep over {v['start_m']:+.2f}..{v['end_m']:+.2f} m "
-                     "around the sensor (length assumed, --void-length)")
+        lines.append(f"void     {v['depth_mm']:.2f} mm deep over x = {v['start_m']:+.2f}..{v['end_m']:+.2f} m, "
+                     "centred on the sensor (length assumed, --void-length)")
     lines += [f"fit      Eq. (10) residual RMS {doc['fit_rms_residual_mm']:.4f} mm (within its windows)",
               f"verify   measured - simulated RMS {doc['rms_residual_mm']:.4f} mm within "
               f"{COMPARE_MARGIN_M:g} m of the axles; largest {r_peak * 1e3:+.4f} mm at t = {t_peak:.3f} s"]

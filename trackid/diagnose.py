@@ -78,7 +78,7 @@ from .dynamics import steady_state_deflection
 from .params import TRACK_PARAMETERS
 from .identify import MAX_LOAD_TO_NOMINAL
 from .passage import noise_level
-from .record import RecordError, finite_or_none
+from .record import finite_or_none
 
 #: Samples within this distance of an axle enter the diagnosis [m].
 ANALYSIS_MARGIN_M = 3.0
@@ -210,7 +210,7 @@ def context_from_fit(fit, *, channel=None, margin_m=ANALYSIS_MARGIN_M,
         a fast one's, which bounds the cost.
     """
     p = fit.passage
-    c = fit_channel(fit, channel)
+    c = fit.channel_fit(channel)
     t, z = fit.time_s, c.measured_m
     rel = p.relative_positions(t, c.sensor_x_m)
     d = np.abs(rel)
@@ -233,17 +233,6 @@ def context_from_fit(fit, *, channel=None, margin_m=ANALYSIS_MARGIN_M,
     return Context(t[rows], z[rows] * 1e3, p.t_ref_s, p.offsets_m.copy(),
                    bogie[nearest[rows]] % 2, noise * 1e3, rho, fit.ei, start,
                    (float(times.min()), float(times.max())), fs, nearest[rows], upper)
-
-
-def fit_channel(fit, name=None):
-    """The :class:`trackid.identify.ChannelFit` of channel ``name`` (default the fit's first)."""
-    if name is None:
-        return fit.channels[0]
-    for c in fit.channels:
-        if c.name == name:
-            return c
-    raise RecordError(f"{fit.record}: no channel {name!r} in the fit; it has "
-                      f"{', '.join(c.name for c in fit.channels)}")
 
 
 def _bogie_index(offsets_m, max_spacing_m=3.5):
@@ -1114,7 +1103,7 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True):
             ho = holdout_rms(EXTENSIONS[f.cause], ctx, fits[f.cause])
             findings[i] = replace(f, holdout_rms_before_mm=ho_base, holdout_rms_after_mm=ho,
                                   seconds=f.seconds + time.perf_counter() - t0)
-    return Diagnosis(fit.record, fit_channel(fit, channel).name, base, tuple(findings),
+    return Diagnosis(fit.record, fit.channel_fit(channel).name, base, tuple(findings),
                      verdict(findings, ctx.noise_mm), ctx.noise_mm, ctx, fits,
                      residual_analysis(ctx, base), time.perf_counter() - t_start)
 

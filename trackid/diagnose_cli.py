@@ -4,11 +4,10 @@ Registered by :func:`add_command` on the ``trackid`` command's sub-parsers;
 the command only parses arguments and calls :mod:`trackid.diagnose`.
 """
 import sys
-from pathlib import Path
 
 
 def cmd_diagnose(args):
-    from .cli import _train_for, emit
+    from .cli import _train_for, emit_channels
     from .diagnose import CAUSES, diagnose, format_diagnosis
     from .diagnose_plot import plot_diagnosis
     from .identify import fit_record
@@ -31,24 +30,7 @@ def cmd_diagnose(args):
     for name in names:
         print(f"channel {name}: fitting the extensions ...", file=sys.stderr)
         found.append(diagnose(fit, channel=name, causes=causes, holdout=not args.no_holdout))
-    doc = found[0].to_dict() if len(found) == 1 else [d.to_dict() for d in found]
-
-    def plot(path):
-        paths = [channel_path(path, d.channel, len(found)) for d in found]
-        for d, where in zip(found, paths):
-            plot_diagnosis(d, where)
-        return paths
-
-    return emit(args, doc, lambda: print("\n\n".join(map(format_diagnosis, found))), plot)
-
-
-def channel_path(path, channel, n_channels):
-    """``path`` for one channel's figure: unchanged for one channel, else
-    with ``-CHANNEL`` before the suffix (``diag.png`` -> ``diag-void.png``)."""
-    if n_channels == 1:
-        return path
-    path = Path(path)
-    return str(path.with_name(f"{path.stem}-{channel}{path.suffix}"))
+    return emit_channels(args, found, format_diagnosis, plot_diagnosis)
 
 
 def add_command(subparsers):

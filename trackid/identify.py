@@ -29,7 +29,7 @@ from . import elastic
 from .params import EI_UIC60
 from .passage import (WINDOW_DEFAULT, check_downward_positive, find_passage, group_axles,
                       window_assignment)
-from .record import finite_or_none
+from .record import RecordError, finite_or_none
 
 #: Axles each side of a window's own axle whose elastic line enters its model.
 NEIGHBOURS = 2
@@ -553,6 +553,11 @@ class ChannelFit:
     noise_m: float = float("nan")
 
     @property
+    def rms_residual_m(self):
+        """RMS of measured minus fitted deflection over the fitted samples [m]."""
+        return float(np.sqrt(np.mean((self.measured_m - self.model_m)[self.fitted] ** 2)))
+
+    @property
     def describes_record(self):
         """Whether the elastic line fits this channel within its noise (see
         :data:`MAX_RESIDUAL_TO_NOISE`)."""
@@ -594,7 +599,18 @@ class FitResult:
 
     @property
     def rms_residual_m(self):
-        return float(np.sqrt(np.mean((self.measured_m - self.model_m)[self.fitted] ** 2)))
+        """The first channel's :attr:`ChannelFit.rms_residual_m` [m]."""
+        return self.channels[0].rms_residual_m
+
+    def channel_fit(self, name=None):
+        """The :class:`ChannelFit` of channel ``name`` (default the first)."""
+        if name is None:
+            return self.channels[0]
+        for c in self.channels:
+            if c.name == name:
+                return c
+        raise RecordError(f"{self.record}: no channel {name!r} in the fit; it has "
+                          f"{', '.join(c.name for c in self.channels)}")
 
     def to_dict(self):
         """The result in the ``trackid.fit/1`` schema (DESIGN.md section 3)."""

@@ -42,6 +42,8 @@ class VerifyResult:
         The forward model's parameters (SI).
     worst : list of dict
         The axles whose surroundings the simulation misses most.
+    channel : str
+        The channel compared.
     """
 
     fit: object
@@ -51,6 +53,7 @@ class VerifyResult:
     compared: np.ndarray
     track: dict
     worst: list = field(default_factory=list)
+    channel: str = None
 
     @property
     def residual_m(self):
@@ -71,7 +74,7 @@ class VerifyResult:
     def to_dict(self):
         t_peak, r_peak = self.peak_residual
         return {"schema": "trackid.verify/1", "record": self.fit.record,
-                "channel": self.fit.channel, "train": self.fit.train,
+                "channel": self.channel, "train": self.fit.train,
                 "model": "one-beam, Eq. (1)-(6)",
                 "track": {"ei_MN_m2": self.track["ei"] * 1e-6,
                           "foundation_modulus_MN_per_m2": self.track["foundation_modulus"] * 1e-6,
@@ -79,7 +82,7 @@ class VerifyResult:
                           "mass_per_length_kg_per_m": self.track["mass_per_length"],
                           "void": self.track["void"]},
                 "rms_residual_mm": self.rms_m * 1e3,
-                "fit_rms_residual_mm": self.fit.rms_residual_m * 1e3,
+                "fit_rms_residual_mm": self.fit.channel_fit(self.channel).rms_residual_m * 1e3,
                 "max_residual": {"time_s": t_peak, "residual_mm": r_peak * 1e3},
                 "worst_axles": self.worst}
 
@@ -117,29 +120,33 @@ def one_beam_track(L_m, *, ei, params="paper-table1", void=None):
     return OneBeamTrack.from_parameters(p, void_depth=gap), p
 
 
-def forward_track(fit, *, params="paper-table1", void_length_m=VOID_LENGTH_DEFAULT_M):
-    """The one-beam track with the fitted foundation and, if found, a void zone.
+def forward_track(fit, *, channel=None, params="paper-table1", void_length_m=VOID_LENGTH_DEFAULT_M):
+    """The one-beam track with a channel's fitted foundation and, if found, a void zone.
 
     Parameters
     ----------
     fit : trackid.identify.FitResult
+    channel : str, optional
+        The channel whose L and z_void set the track (default the fit's first).
     params : str or dict
         Named set or dict supplying the track mass and damping (SI).
     void_length_m : float
-        Length of the void zone centred on the sensor [m].
+        Length of the void zone centred on the channel's sensor [m].
 
     Returns
     -------
     track : trackid.dynamics.OneBeamTrack
     described : dict
-        Its parameters (SI), for reports.
+        Its parameters (SI), for reports; the void's ends are track positions [m].
     """
-    depth = fit.summary.z_void_m
+    c = fit.channel_fit(channel)
+    depth = c.summary.z_void_m
     void = None
     if depth > VOID_THRESHOLD_M:
-        void = {"start_m": -0.5 * void_length_m, "end_m": 0.5 * void_length_m,
+        void = {"start_m": c.sensor_x_m - 0.5 * void_length_m,
+                "end_m": c.sensor_x_m + 0.5 * void_length_m,
                 "depth_mm": depth * 1e3, "length_assumed": True}
-    track, p = one_beam_track(fit.summary.L_m, ei=fit.ei, params=params,
+    track, p = one_beam_track(c.summary.L_m, ei=fit.ei, params=params,
                               void=None if void is None else (depth, void["start_m"], void["end_m"]))
     return track, {**p, "void": void}
 
@@ -164,19 +171,45 @@ def verify_record(record, train, *, fit=None, params="paper-table1",
     Returns
     -------
     VerifyResult
+        Of the fit's first channel (:func:`verify_fit` checks any).
     """
     from .identify import fit_record
 
     fit = fit or fit_record(record, train, **fit_options)
-    track, described = forward_track(fit, params=params, void_length_m=void_length_m)
+    return verify_fit(fit, train, params=params, void_length_m=void_length_m, dt=dt, dx=dx)
+
+
+def verify_fit(fit, train, *, channel=None, params="paper-table1",
+               void_length_m=VOID_LENGTH_DEFAULT_M, dt=2e-4, dx=0.05):
+    """Simulate one channel of a fit with its fitted parameters and compare.
+
+    The forward model runs with the channel's L and z_void and the shared
+    loads and passage, sampled at the channel's own sensor position.
+
+    Parameters
+    ----------
+    fit : trackid.identify.FitResult
+    train : trackid.trains.Train
+    channel : str, optional
+        Default the fit's first.
+    params, void_length_m, dt, dx
+        As for :func:`verify_record`.
+
+    Returns
+    -------
+    VerifyResult
+    """
+    c = fit.channel_fit(channel)
+    track, described = forward_track(fit, channel=c.name, params=params,
+                                     void_length_m=void_length_m)
     p = fit.passage
     t = fit.time_s
     simulated = simulate_at_sensors(track, train, p, [a.wheel_load_N for a in fit.axles],
-                                    (0.0,), t, dt=dt, dx=dx)[0]
-    rel = p.relative_positions(t)
-    compared = (np.min(np.abs(rel), axis=1) <= COMPARE_MARGIN_M) & np.isfinite(fit.measured_m)
-    return VerifyResult(fit, t, fit.measured_m, simulated, compared, described,
-                        _worst_axles(fit, rel, fit.measured_m - simulated, compared))
+                                    (c.sensor_x_m,), t, dt=dt, dx=dx)[0]
+    rel = p.relative_positions(t, c.sensor_x_m)
+    compared = (np.min(np.abs(rel), axis=1) <= COMPARE_MARGIN_M) & np.isfinite(c.measured_m)
+    return VerifyResult(fit, t, c.measured_m, simulated, compared, described,
+                        _worst_axles(fit, rel, c.measured_m - simulated, compared), c.name)
 
 
 def simulate_at_sensors(track, train, passage, loads_N, sensor_x_m, times_s, *,
