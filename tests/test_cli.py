@@ -49,6 +49,31 @@ def test_fit_examples_end_to_end_writes_valid_json_and_plot(tmp_path, capsys, zo
         assert misfit
 
 
+def test_fit_plot_draws_each_channel_with_its_own_axles(tmp_path, capsys):
+    """A joint fit of two sensors draws one figure per sensor; the second's
+    axle marks are where the passage puts them at its position (9 m on)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from trackid.identify import fit_record
+    from trackid.plotting import plot_fit
+    from trackid.trains import load_train
+
+    png = tmp_path / "fit.png"
+    assert main(["fit", str(EXAMPLES / "domino_two_sensors.csv"), "--plot", str(png)]) == 0
+    printed = capsys.readouterr().out
+    assert not png.exists()
+    for name in ("fit-ref.png", "fit-void.png"):
+        assert (tmp_path / name).stat().st_size > 10_000 and f"wrote {tmp_path / name}" in printed
+    fit = fit_record(read_record(EXAMPLES / "domino_two_sensors.csv"), load_train("RBDe560"))
+    marks = {}
+    for name in ("ref", "void"):
+        ax = plot_fit(fit, channel=name).axes[0]
+        marks[name] = np.sort([line.get_xdata()[0] for line in ax.lines[2:]])
+        assert f"[{name}]" in ax.get_title()
+    assert np.allclose(marks["void"] - marks["ref"], 9.0 / fit.passage.speed_m_s, atol=2e-3)
+
+
 def test_json_to_stdout(capsys):
     assert main(["fit", str(EXAMPLES / "domino_reference.csv"), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)

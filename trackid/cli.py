@@ -111,7 +111,9 @@ def cmd_fit(args):
     from .plotting import plot_fit
 
     return emit(args, result.to_dict(), lambda: print(format_fit(result)),
-                lambda path: plot_fit(result, path))
+                lambda path: plot_per_channel(path, [c.name for c in result.channels],
+                                              lambda name, where: plot_fit(result, where,
+                                                                           channel=name)))
 
 
 def emit(args, doc, show, plot):
@@ -238,22 +240,24 @@ def emit_channels(args, results, show, plot):
     one after the other, one figure per channel (:func:`channel_path`)."""
     doc = results[0].to_dict() if len(results) == 1 else [r.to_dict() for r in results]
 
-    def plot_each(path):
-        paths = [channel_path(path, r.channel, len(results)) for r in results]
-        for r, where in zip(results, paths):
-            plot(r, where)
-        return paths
-
-    return emit(args, doc, lambda: print("\n\n".join(map(show, results))), plot_each)
+    by_name = {r.channel: r for r in results}
+    return emit(args, doc, lambda: print("\n\n".join(map(show, results))),
+                lambda path: plot_per_channel(path, list(by_name),
+                                              lambda name, where: plot(by_name[name], where)))
 
 
-def channel_path(path, channel, n_channels):
-    """``path`` for one channel's figure: unchanged for one channel, else
-    with ``-CHANNEL`` before the suffix (``diag.png`` -> ``diag-void.png``)."""
-    if n_channels == 1:
-        return path
+def plot_per_channel(path, channels, plot):
+    """Call ``plot(channel, file)`` for each channel; the files written.
+
+    One channel is drawn to ``path``; several to ``path`` with ``-CHANNEL``
+    before the suffix (``diag.png`` -> ``diag-ref.png``, ``diag-void.png``).
+    """
     path = Path(path)
-    return str(path.with_name(f"{path.stem}-{channel}{path.suffix}"))
+    paths = [str(path) if len(channels) == 1 else
+             str(path.with_name(f"{path.stem}-{name}{path.suffix}")) for name in channels]
+    for name, where in zip(channels, paths):
+        plot(name, where)
+    return paths
 
 
 def cmd_void(args):
