@@ -792,7 +792,7 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
         r, loads, coef, pred = _evaluate(model, ctx, x, loads)
     names = BASE_PARAMS + model.params
     se = np.zeros(x.size)
-    se[free] = _standard_errors(res.jac, r, ctx)
+    se[free] = np.sqrt(np.maximum(np.diag(parameter_covariance(res.jac, r, ctx.noise_rho)), 0.0))
     params = dict(zip(names, map(float, x)))
     params.update(zip(model.coefficients, map(float, coef[1:])))
     params["offset_mm"] = float(coef[0])
@@ -800,15 +800,24 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
                         float(np.sqrt(np.mean(r ** 2))), model.n_params, x, coef)
 
 
-def _standard_errors(jac, r, ctx):
-    """Standard errors of theta from the projected Jacobian, for AR(1) noise.
+def parameter_covariance(jac, r, rho):
+    """Covariance of least-squares parameters from the Jacobian of the residual.
 
-    The residual variance is the fit's; the covariance is scaled by n / n_eff
-    because correlated samples carry less information than independent ones.
+    The residual's variance (over n - p degrees of freedom) is scaled by
+    n / n_eff for AR(1) correlation ``rho``: correlated samples carry less
+    information than independent ones.
+
+    Parameters
+    ----------
+    jac : numpy.ndarray
+        Jacobian of the residual, (n, p).
+    r : numpy.ndarray
+        Residual at the optimum, (n,).
+    rho : float
+        Lag-1 autocorrelation of the errors.
     """
     s2 = float(r @ r) / max(r.size - jac.shape[1], 1)
-    cov = np.linalg.pinv(jac.T @ jac) * s2 / effective_fraction(ctx.noise_rho)
-    return np.sqrt(np.maximum(np.diag(cov), 0.0))
+    return np.linalg.pinv(jac.T @ jac) * s2 / effective_fraction(rho)
 
 
 def effective_fraction(rho):

@@ -37,7 +37,7 @@ import numpy as np
 from scipy import optimize
 
 from . import elastic
-from .diagnose import effective_fraction
+from .diagnose import parameter_covariance
 from .dynamics import void_zone
 from .verify import one_beam_track, simulate_at_sensors
 
@@ -454,13 +454,9 @@ def _starts(fit, names, measured, xs):
 
 
 def _covariance(jac, r):
-    """Covariance of the parameters from the Jacobian, the residual's variance
-    scaled by n / n_eff for its lag-1 correlation (neighbouring samples of a
-    model misfit are not independent)."""
-    n, p = jac.shape
-    s2 = float(r @ r) / max(n - p, 1)
-    rho = r[1:] @ r[:-1] / max(r @ r, 1e-300)
-    return np.linalg.pinv(jac.T @ jac) * s2 / effective_fraction(rho)
+    """Covariance of the parameters, for the residual's own lag-1 correlation
+    (neighbouring samples of a model misfit are not independent)."""
+    return parameter_covariance(jac, r, r[1:] @ r[:-1] / max(r @ r, 1e-300))
 
 
 def format_void(v):
