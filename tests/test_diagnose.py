@@ -151,7 +151,9 @@ def test_cli_diagnoses_every_channel_of_a_record(tmp_path, capsys):
                               str(tmp_path / "d.json"), "--plot", str(out), "--no-holdout",
                               "--causes", "speed_change,baseline_drift"])
     assert args.func(args) == 0
-    printed = capsys.readouterr().out
+    printed, progress = capsys.readouterr()
+    # a line per extension and channel as it is fitted
+    assert progress.count("speed_change: rms") == progress.count("baseline_drift: rms") == 2
     doc = json.loads((tmp_path / "d.json").read_text())
     assert [d["channel"] for d in doc] == ["ref", "void"]
     assert all(d["schema"] == "trackid.diagnose/1" for d in doc)

@@ -1053,7 +1053,7 @@ class Diagnosis:
                 "residual_analysis": self.residuals, "seconds": self.seconds}
 
 
-def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True):
+def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
     """Diagnose one channel of a fitted record: fit every extension, measure its gain, name the cause.
 
     Parameters
@@ -1067,6 +1067,8 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True):
     holdout : bool
         Also measure the RMS on held-out bogies, for the findings that
         could win the verdict (the others report NaN).
+    progress : callable, optional
+        Called with a line of text as each extension is fitted.
 
     Returns
     -------
@@ -1096,6 +1098,9 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True):
         for inner in EXTENSIONS[cause].nests:
             if inner in found:
                 _compare_nested(ctx, cause, inner, fits, found, record)
+        if progress:
+            progress(f"{cause}: rms {found[cause].rms_after_mm:.4f} mm, "
+                     f"dBIC {found[cause].delta_bic:+.1f} ({time.perf_counter() - t0:.1f} s)")
     sleepers, ringing = found.get("discrete_supports"), found.get("track_grid_resonance")
     if None not in (sleepers, ringing) and at_sleeper_passing(ringing, sleepers):
         t0 = time.perf_counter()
@@ -1106,6 +1111,8 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True):
     # held-out axles only for the candidates: the others cannot win the verdict
     candidates = [i for i, f in enumerate(findings) if is_candidate(f, ctx.noise_mm)]
     if holdout and candidates:
+        if progress:
+            progress(f"held-out bogies for {', '.join(findings[i].cause for i in candidates)}")
         ho_base = holdout_rms(BASE, ctx, base)
         for i in candidates:
             f = findings[i]

@@ -29,7 +29,9 @@ def cmd_diagnose(args):
     found = []
     for name in names:
         print(f"channel {name}: fitting the extensions ...", file=sys.stderr)
-        found.append(diagnose(fit, channel=name, causes=causes, holdout=not args.no_holdout))
+        found.append(diagnose(fit, channel=name, causes=causes, holdout=not args.no_holdout,
+                              progress=None if args.quiet else
+                              lambda line: print("  " + line, file=sys.stderr)))
     return emit_channels(args, found, format_diagnosis, plot_diagnosis)
 
 
@@ -44,5 +46,6 @@ def add_command(subparsers):
     p.add_argument("--causes", help="comma-separated cause ids to try (default: all)")
     p.add_argument("--no-holdout", action="store_true",
                    help="skip the held-out-bogie errors (halves the cost)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=cmd_diagnose)
     return p
