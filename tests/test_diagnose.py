@@ -94,14 +94,14 @@ def test_cli_writes_the_diagnose_schema(tmp_path, capsys):
 
 def test_a_ringing_frequency_is_uncertain_by_its_spectral_half_width():
     """One passage shows a damped track's resonance anywhere within its
-    half-power band: the noise alone leaves the frequency 0.1 Hz uncertain,
-    the fitted one lies 3.6 Hz (37 of those) from the receptance peak."""
+    half-power band: the least-squares fit alone leaves the frequency 0.7 Hz
+    uncertain, the fitted one lies 3.6 Hz (5 of those) from the receptance peak."""
     d, truth = diagnosed("track_grid_resonance", 2)
     f = d.finding("track_grid_resonance")
-    noise_se = d.fits["track_grid_resonance"].se["frequency_hz"]
+    fit_se = d.fits["track_grid_resonance"].se["frequency_hz"]
     half_width = 1.0 / (2.0 * np.pi * f.parameters["decay_s"])
-    assert f.se["frequency_hz"] == pytest.approx(np.hypot(noise_se, half_width))
-    assert abs(f.parameters["frequency_hz"] - truth["frequency_hz"]) > 10 * noise_se
+    assert f.se["frequency_hz"] == pytest.approx(np.hypot(fit_se, half_width))
+    assert abs(f.parameters["frequency_hz"] - truth["frequency_hz"]) > 4 * fit_se
     assert abs(f.parameters["frequency_hz"] - truth["frequency_hz"]) < 2 * f.se["frequency_hz"]
 
 

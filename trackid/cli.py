@@ -237,9 +237,8 @@ def cmd_verify(args):
 def emit_channels(args, results, show, plot):
     """:func:`emit` for one result per channel (each has ``channel`` and ``to_dict``):
     one channel as one document, several as a list of documents, the tables
-    one after the other, one figure per channel (:func:`channel_path`)."""
+    one after the other, one figure per channel (:func:`plot_per_channel`)."""
     doc = results[0].to_dict() if len(results) == 1 else [r.to_dict() for r in results]
-
     by_name = {r.channel: r for r in results}
     return emit(args, doc, lambda: print("\n\n".join(map(show, results))),
                 lambda path: plot_per_channel(path, list(by_name),

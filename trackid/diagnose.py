@@ -644,8 +644,8 @@ class ExtensionFit:
         Extra parameters of the model and the base ones (``L_m`` ...), SI or
         as named.
     se : dict
-        Their standard errors from the noise (inflated by sqrt(n / n_eff) for
-        correlated residuals).
+        Their standard errors from the residual (inflated by sqrt(n / n_eff)
+        for the residual's own lag-1 correlation).
     loads_kN : numpy.ndarray
         Wheel loads, passage order [kN].
     prediction_mm : numpy.ndarray
@@ -792,7 +792,10 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
         r, loads, coef, pred = _evaluate(model, ctx, x, loads)
     names = BASE_PARAMS + model.params
     se = np.zeros(x.size)
-    se[free] = np.sqrt(np.maximum(np.diag(parameter_covariance(res.jac, r, ctx.noise_rho)), 0.0))
+    # the residual's own correlation, not the noise's: where the extension
+    # misses the record, its smooth misfit leaves fewer independent samples
+    cov = parameter_covariance(res.jac, r, lag1_correlation(r))
+    se[free] = np.sqrt(np.maximum(np.diag(cov), 0.0))
     params = dict(zip(names, map(float, x)))
     params.update(zip(model.coefficients, map(float, coef[1:])))
     params["offset_mm"] = float(coef[0])
@@ -818,6 +821,11 @@ def parameter_covariance(jac, r, rho):
     """
     s2 = float(r @ r) / max(r.size - jac.shape[1], 1)
     return np.linalg.pinv(jac.T @ jac) * s2 / effective_fraction(rho)
+
+
+def lag1_correlation(r):
+    """Lag-1 autocorrelation of a residual [-]."""
+    return float(r[1:] @ r[:-1] / max(r @ r, 1e-300))
 
 
 def effective_fraction(rho):
@@ -1190,9 +1198,9 @@ def spectral_half_width_hz(decay_s):
     through the unsprung masses, the track answers over that band, and the
     frequency one passage shows scatters about the resonance by about as
     much: on 23 development records (seeds 0-24, 5 um) the fitted frequency
-    lay within two half-widths of the receptance peak in 78 %, within two of
-    the noise's standard errors in none. It is therefore part of the
-    frequency's standard error.
+    lay within two half-widths of the receptance peak in 78 %, within two
+    least-squares standard errors in 0 (noise's correlation) to 4 (the
+    residual's). It is therefore part of the frequency's standard error.
     """
     return 1.0 / (2.0 * np.pi * decay_s)
 

@@ -37,7 +37,7 @@ import numpy as np
 from scipy import optimize
 
 from . import elastic
-from .diagnose import parameter_covariance
+from .diagnose import lag1_correlation, parameter_covariance
 from .dynamics import void_zone
 from .verify import one_beam_track, simulate_at_sensors
 
@@ -456,7 +456,7 @@ def _starts(fit, names, measured, xs):
 def _covariance(jac, r):
     """Covariance of the parameters, for the residual's own lag-1 correlation
     (neighbouring samples of a model misfit are not independent)."""
-    return parameter_covariance(jac, r, r[1:] @ r[:-1] / max(r @ r, 1e-300))
+    return parameter_covariance(jac, r, lag1_correlation(r))
 
 
 def format_void(v):
