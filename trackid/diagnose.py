@@ -792,10 +792,7 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
         r, loads, coef, pred = _evaluate(model, ctx, x, loads)
     names = BASE_PARAMS + model.params
     se = np.zeros(x.size)
-    # the residual's own correlation, not the noise's: where the extension
-    # misses the record, its smooth misfit leaves fewer independent samples
-    cov = parameter_covariance(res.jac, r, lag1_correlation(r))
-    se[free] = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    se[free] = np.sqrt(np.maximum(np.diag(parameter_covariance(res.jac, r)), 0.0))
     params = dict(zip(names, map(float, x)))
     params.update(zip(model.coefficients, map(float, coef[1:])))
     params["offset_mm"] = float(coef[0])
@@ -803,12 +800,13 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
                         float(np.sqrt(np.mean(r ** 2))), model.n_params, x, coef)
 
 
-def parameter_covariance(jac, r, rho):
+def parameter_covariance(jac, r):
     """Covariance of least-squares parameters from the Jacobian of the residual.
 
     The residual's variance (over n - p degrees of freedom) is scaled by
-    n / n_eff for AR(1) correlation ``rho``: correlated samples carry less
-    information than independent ones.
+    n / n_eff for the residual's own lag-1 correlation, not the noise's:
+    where the model misses the record, its smooth misfit leaves fewer
+    independent samples than the noise alone would.
 
     Parameters
     ----------
@@ -816,16 +814,10 @@ def parameter_covariance(jac, r, rho):
         Jacobian of the residual, (n, p).
     r : numpy.ndarray
         Residual at the optimum, (n,).
-    rho : float
-        Lag-1 autocorrelation of the errors.
     """
     s2 = float(r @ r) / max(r.size - jac.shape[1], 1)
+    rho = float(r[1:] @ r[:-1] / max(r @ r, 1e-300))
     return np.linalg.pinv(jac.T @ jac) * s2 / effective_fraction(rho)
-
-
-def lag1_correlation(r):
-    """Lag-1 autocorrelation of a residual [-]."""
-    return float(r[1:] @ r[:-1] / max(r @ r, 1e-300))
 
 
 def effective_fraction(rho):

@@ -8,7 +8,7 @@ diagnosis was developed on seeds below 100), diagnoses each, and prints the
 table kept in the README: share of correct verdicts, the median relative
 error of the cause's main parameter over the correctly diagnosed cases, the
 share of those whose truth lies within two of the reported standard errors
-(95 % where the errors were the noise's alone and the model were right), and
+(95 % were the model right and the errors random), and
 how many records hide an effect too small for the verdict to name: the base
 fit's RMS exceeds the noise, in quadrature (sqrt(rms^2 - noise^2)), by less
 than the cause's extension must explain (``Model.min_explained`` noise

@@ -37,7 +37,7 @@ import numpy as np
 from scipy import optimize
 
 from . import elastic
-from .diagnose import lag1_correlation, parameter_covariance
+from .diagnose import parameter_covariance
 from .dynamics import void_zone
 from .verify import one_beam_track, simulate_at_sensors
 
@@ -306,7 +306,7 @@ def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-t
         T[1, 1], T[2, 2 if linear else 1] = 1, 1
         T[3] = 0.5 * (T[1] + T[2])
         T[4, -2:], T[5, -2:] = (1, -0.5), (1, 0.5)
-        cov = T @ _covariance(sol.jac, sol.fun) @ T.T
+        cov = T @ parameter_covariance(sol.jac, sol.fun) @ T.T
         return sol, lower, upper, T @ sol.x, cov
 
     pool = _pool(workers)
@@ -451,12 +451,6 @@ def _starts(fit, names, measured, xs):
     centre = float(np.average(xs, weights=excess))
     return [np.array([L, float(excess.max()) * 1e3, centre, float(np.ptp(xs)) + extra])
             for extra in (0.6, 1.2, 2.4)]
-
-
-def _covariance(jac, r):
-    """Covariance of the parameters, for the residual's own lag-1 correlation
-    (neighbouring samples of a model misfit are not independent)."""
-    return parameter_covariance(jac, r, lag1_correlation(r))
 
 
 def format_void(v):
