@@ -149,7 +149,7 @@ def test_clipped_samples_are_kept_out_of_the_fit(tmp_path, catalogue):
     np.testing.assert_allclose(loads, train.nominal_wheel_loads_N, rtol=0.03)
 
 
-def test_too_much_missing_near_an_axle_is_refused(tmp_path, catalogue):
+def test_a_gap_near_an_axle_is_fitted_around_and_flagged(tmp_path, catalogue):
     from trackid.identify import fit_record
     from trackid.record import RecordError
 
@@ -158,10 +158,29 @@ def test_too_much_missing_near_an_axle_is_refused(tmp_path, catalogue):
     z = rec.channels["deflection"].copy()
     t = rec.time
     t_axle = 15.0 / 30.0 + (train.axle_positions_m[5] - train.axle_positions_m[0]) / 30.0
-    z[np.abs(t - t_axle) < 0.02] = np.nan
+    z[np.abs(t - t_axle) < 0.02] = np.nan           # the basin's bottom, +-0.6 m of travel
     path = write_record(tmp_path / "gap.csv", rec.__class__(
         **{**rec.__dict__, "channels": {"deflection": z}}))
-    with pytest.raises(RecordError, match=r"gap.csv.*axle time"):
+    res = fit_record(read_record(path), train)
+    lost = np.array([a.missing_fraction for a in res.axles])
+    assert lost[5] > 0.2 and np.all(np.delete(lost, 5) == 0.0)
+    [gap] = [w for w in res.warnings if "missing or invalid" in w]
+    assert gap.startswith(f"axle 5 at {t_axle:.2f}")
+    loads = np.array([a.wheel_load_N for a in res.axles])
+    se = np.array([a.wheel_load_se_N for a in res.axles])
+    nominal = train.nominal_wheel_loads_N
+    np.testing.assert_allclose(np.delete(loads, 5), np.delete(nominal, 5), rtol=0.03)
+    # the gappy axle's load from its flanks: honest, and dearer than the others'
+    assert abs(loads[5] - nominal[5]) < 3 * se[5]
+    assert se[5] > 1.2 * np.median(np.delete(se, 5))
+    assert res.to_dict()["axles"][5]["missing_fraction"] == lost[5]
+    # no axle left with its basin: nothing to fit
+    z_all = rec.channels["deflection"].copy()
+    for x_m in train.axle_positions_m:
+        z_all[np.abs(t - 0.5 - (x_m - train.axle_positions_m[0]) / 30.0) < 0.03] = np.nan
+    path = write_record(tmp_path / "gaps.csv", rec.__class__(
+        **{**rec.__dict__, "channels": {"deflection": z_all}}))
+    with pytest.raises(RecordError, match=r"gaps.csv.*every axle time"):
         fit_record(read_record(path), train)
     # a short dropout between vehicles is masked and reported, not refused
     z2 = rec.channels["deflection"].copy()

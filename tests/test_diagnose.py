@@ -229,6 +229,25 @@ def test_a_void_of_no_depth_is_no_finding():
     assert is_candidate(replace(flat, parameters={"z_void_mm": 0.5}), 0.005)
 
 
+def test_samples_the_fit_could_not_use_are_not_analysed():
+    # a clipped range limit leaves finite values that are marked invalid: the
+    # diagnosis and the verification must skip them as the fit did
+    from trackid import synth
+    from trackid.diagnose import context_from_fit
+    from trackid.trains import load_train
+    from trackid.verify import verify_fit
+
+    train = load_train("RBDe560")
+    rec = synth.elastic_line_record(train, speed_m_s=30, L_m=0.7, seed=4)
+    z = rec.channels["deflection"]
+    held = z > 0.9 * z.max()
+    rec = replace(rec, valid={"deflection": rec.valid["deflection"] & ~held})
+    fit = fit_record(rec, train)
+    ctx = context_from_fit(fit)
+    assert held.sum() > 50 and not np.isin(ctx.t_s, rec.time[held]).any()
+    assert not verify_fit(fit, train).compared[held].any()
+
+
 def test_wheel_loads_are_held_at_their_bound():
     rng = np.random.default_rng(0)
     A, E = rng.normal(size=(200, 3)), np.ones((200, 1))

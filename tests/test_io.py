@@ -458,18 +458,19 @@ def test_missing_near_counts_gaps_nans_and_record_ends(tmp_path):
     assert fractions[4] == 1.0
 
 
-def test_check_coverage_names_the_axle_times(tmp_path):
+def test_check_coverage_flags_gappy_axles_and_refuses_only_when_none_is_covered(tmp_path):
     rec = coverage_record(tmp_path)
     hw = 50.5 / FS
-    ok = check_coverage(rec, "deflection", [rec.time[400], rec.time[605]], hw)
-    assert [f for _, f in ok][0] == 0.0
+    coverage, short = check_coverage(rec, "deflection", [rec.time[400], rec.time[605]], hw)
+    assert [f for _, f in coverage][0] == 0.0 and short == []
+    coverage, short = check_coverage(rec, "deflection_mm", [rec.time[400], rec.time[230]], hw)
+    assert short == [1] and coverage[1][1] == pytest.approx(60 / 101, abs=1e-9)
     with pytest.raises(RecordError) as info:
-        check_coverage(rec, "deflection_mm", [rec.time[400], rec.time[230]], hw, max_missing=0.2)
+        check_coverage(rec, "deflection_mm", [rec.time[230], rec.time[0]], hw, max_missing=0.2)
     msg = str(info.value)
-    assert "rec.csv" in msg and "'deflection'" in msg
+    assert "rec.csv" in msg and "'deflection'" in msg and "every axle time" in msg
     assert f"{rec.time[230]:.6f} s (59 % missing)" in msg
-    assert f"{rec.time[400]:.6f}" not in msg
-    assert "expected at most 20 % missing" in msg
+    assert "expected at most 20 % missing near at least one axle" in msg
 
 
 def test_check_coverage_sees_clipped_samples_as_missing(tmp_path):

@@ -211,7 +211,8 @@ def context_from_fit(fit, *, channel=None, margin_m=ANALYSIS_MARGIN_M,
     """
     p = fit.passage
     c = fit.channel_fit(channel)
-    t, z = fit.time_s, c.measured_m
+    # samples the fit could not use (gaps, a clipped range limit) are not analysed either
+    t, z = fit.time_s, np.where(c.usable, c.measured_m, np.nan)
     rel = p.relative_positions(t, c.sensor_x_m)
     d = np.abs(rel)
     nearest = np.argmin(d, axis=1)

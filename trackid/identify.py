@@ -507,6 +507,7 @@ class AxleFit:
     wheel_load_se_N: float
     peak_found: bool
     nominal_wheel_load_N: float = float("nan")   # the catalogue's, NaN where it gives none
+    missing_fraction: float = 0.0   # of the samples near it (fit window, L = 0.7 m), best channel
 
 
 @dataclass(frozen=True)
@@ -551,6 +552,7 @@ class ChannelFit:
     model_m: np.ndarray = field(default=None, repr=False)
     fitted: np.ndarray = field(default=None, repr=False)
     noise_m: float = float("nan")
+    usable: np.ndarray = field(default=None, repr=False)   # valid and finite samples
 
     @property
     def rms_residual_m(self):
@@ -650,7 +652,8 @@ class FitResult:
                        "wheel_load_kN": x.wheel_load_N * 1e-3,
                        "wheel_load_se_kN": x.wheel_load_se_N * 1e-3,
                        "axle_load_if_symmetric_kN": 2e-3 * x.wheel_load_N,
-                       "peak_found": x.peak_found} for x in self.axles],
+                       "peak_found": x.peak_found,
+                       "missing_fraction": x.missing_fraction} for x in self.axles],
             "groups": [group(g) for g in self.groups],
             "summary": group(self.summary),
             **({"channels": [{"name": c.name, "sensor_x_m": c.sensor_x_m,
@@ -891,12 +894,12 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
                   "not form the train's pattern)" for c in untimed]
     else:
         x, passage, consistency = {names[0]: 0.0}, passages[names[0]], {names[0]: 0.0}
-    channels, zeros = [], {}
+    channels, zeros, missing = [], {}, {}
     for name in names:
         z, usable = data[name]
         # "near an axle" is the fit window of a typical track (L = 0.7 m)
-        check_coverage(record, name, passage.axle_times(x[name]),
-                       window * 0.7 / max(passage.speed_m_s, 1e-3))
+        missing[name] = check_coverage(record, name, passage.axle_times(x[name]),
+                                       window * 0.7 / max(passage.speed_m_s, 1e-3))
         zeros[name], note = zero_line(t, z, usable, passage, x[name])
         notes.append(note if len(names) == 1 else f"{name}: {note}")
         channels.append((z - zeros[name], usable, x[name]))
@@ -957,7 +960,7 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
     return _result(record, names, x, train, sol.passage, groups, n_g, grouping, sol, whole,
                    noise, consistency, alone, ei=ei, window=window,
                    sleeper_spacing_m=sleeper_spacing_m, zeros=zeros, notes=notes,
-                   channels=channels, loads_from=loads_from)
+                   channels=channels, loads_from=loads_from, missing=missing)
 
 
 def basin_depth(z, usable):
@@ -1073,7 +1076,7 @@ def _channel_curves(sol, c, measured):
 
 def _result(record, names, x, train, passage, groups, n_g, grouping, sol, whole, noise,
             consistency, alone, *, ei, window, sleeper_spacing_m, zeros, notes, channels,
-            loads_from):
+            loads_from, missing):
     order = passage.axle_order
     n = len(order)
     se = np.sqrt(np.maximum(np.diag(sol.cov), 0.0))
@@ -1081,13 +1084,15 @@ def _result(record, names, x, train, passage, groups, n_g, grouping, sol, whole,
     vehicle = train.axle_vehicle
     peak = passage.peak_time_s
     nominal = train.nominal_wheel_loads_N
+    # a load is as well founded as the best-covered sensor it is fitted from
+    lost = np.min([[f for _, f in missing[c][0]] for c in names], axis=0)
     axles = sorted((AxleFit(int(order[i]), int(vehicle[order[i]]), float(times[i]),
                             float(sol.F_kN[i]) * 1e3, float(se[i]) * 1e3,
-                            bool(np.isfinite(peak[i])), float(nominal[order[i]])) for i in range(n)),
-                   key=lambda a: a.index)
+                            bool(np.isfinite(peak[i])), float(nominal[order[i]]), float(lost[i]))
+                    for i in range(n)), key=lambda a: a.index)
     sd = np.sqrt(np.maximum(np.diag(sol.cov), 1e-300))
     corr = sol.cov / np.outer(sd, sd)
-    per_channel, warnings = [], []
+    per_channel, warnings = [], gap_warnings(names, missing, order, sol, window)
     for c, name in enumerate(names):
         gfits = _groups_out(sol, groups, order, ei, range(c * n_g, (c + 1) * n_g))
         if alone[c] is not None:
@@ -1097,7 +1102,8 @@ def _result(record, names, x, train, passage, groups, n_g, grouping, sol, whole,
         measured = channels[c][0]
         model, fitted = _channel_curves(sol, c, measured)
         per_channel.append(ChannelFit(name, x[name], tuple(gfits), summary, zeros[name],
-                                      consistency[name], measured, model, fitted, noise[name]))
+                                      consistency[name], measured, model, fitted, noise[name],
+                                      channels[c][1]))
         prefix = "" if len(names) == 1 else f"channel {name}: "
         warnings += [prefix + w for w in model_adequacy_warnings(summary, noise[name])]
     warnings += identifiability_warnings(per_channel, axles, corr, sol)
@@ -1116,6 +1122,37 @@ MAX_RESIDUAL_TO_NOISE = 4.0
 
 #: Fitted loads above this multiple of the catalogue's nominal ones are not a train's.
 MAX_LOAD_TO_NOMINAL = 1.5
+
+
+def gap_warnings(names, missing, order, sol, window):
+    """Say which axles a gap left with less than 80 % of their samples, per channel.
+
+    Their loads are fitted from the samples that remain (their flanks, the
+    neighbours' basins), with the standard error that leaves.
+
+    Parameters
+    ----------
+    names : list of str
+        Fitted channels.
+    missing : dict
+        Per channel, :func:`trackid.io.check_coverage`'s (coverage, short).
+    order : numpy.ndarray
+        Catalogue index of each axle in passage order.
+    sol : _Solution
+    window : float
+        Half-width of the fit window in multiples of L [-]; the coverage is
+        counted over that window of a typical track (L = 0.7 m).
+    """
+    se = np.sqrt(np.maximum(np.diag(sol.cov), 0.0))
+    out = []
+    for name in names:
+        coverage, short = missing[name]
+        prefix = "" if len(names) == 1 else f"channel {name}: "
+        out += [f"{prefix}axle {int(order[i])} at {coverage[i][0]:.3f} s: "
+                f"{100 * coverage[i][1]:.0f} % of the samples within ±{window * 0.7:.1f} m of it "
+                f"missing or invalid; its load {sol.F_kN[i]:.1f} kN is fitted from the rest "
+                f"(standard error {se[i]:.1f} kN)" for i in short]
+    return out
 
 
 def load_plausibility_warnings(axles, train, n_channels):

@@ -13,8 +13,8 @@ the column, what was found and what was expected. What can be read but must
 not enter a fit (NaN cells, gaps in time, samples at a clipped range limit) is
 kept, marked False in :attr:`~trackid.record.Record.valid` and reported; the
 deflection values themselves are never changed beyond the unit conversion.
-:func:`missing_near` and :func:`check_coverage` tell the fit whether enough
-valid data surrounds each axle.
+:func:`missing_near` and :func:`check_coverage` tell the fit how much valid
+data surrounds each axle.
 
 :func:`write_record` writes the native format that :func:`read_record` reads
 back to within the printed precision (1 nm, 1 us at the usual rates).
@@ -884,7 +884,11 @@ def missing_near(record, channel, times_s, half_width_s):
 
 
 def check_coverage(record, channel, times_s, half_width_s, max_missing=0.2):
-    """Refuse a record that lacks valid data around any of the given times.
+    """Refuse a channel that lacks valid data around every one of the given times.
+
+    A gap near some axles leaves their loads to the samples that remain (the
+    fit reports them and their larger standard errors); a gap near all of
+    them leaves nothing to fit.
 
     Parameters
     ----------
@@ -896,28 +900,31 @@ def check_coverage(record, channel, times_s, half_width_s, max_missing=0.2):
     half_width_s : float
         Half width of the window around each axle [s].
     max_missing : float, default 0.2
-        Largest acceptable fraction of missing or invalid samples [-].
+        Largest fraction of missing or invalid samples [-] of a covered time.
 
     Returns
     -------
-    list of (float, float)
-        :func:`missing_near`'s (time [s], fraction missing [-]) when all pass.
+    coverage : list of (float, float)
+        :func:`missing_near`'s (time [s], fraction missing [-]) per time.
+    short : list of int
+        Indices of the times with more than ``max_missing`` missing.
 
     Raises
     ------
     trackid.record.RecordError
-        Naming every axle time with too much missing, and its fraction.
+        When every time has more than ``max_missing`` missing, naming them
+        and their fractions.
     """
     name = record.channel_name(channel)
     coverage = missing_near(record, name, times_s, half_width_s)
-    short = [(t, f) for t, f in coverage if f > max_missing]
-    if short:
-        listed = ", ".join(f"{t:.6f} s ({100 * f:.0f} % missing)" for t, f in short)
+    short = [i for i, (_, f) in enumerate(coverage) if f > max_missing]
+    if coverage and len(short) == len(coverage):
+        listed = ", ".join(f"{t:.6f} s ({100 * f:.0f} % missing)" for t, f in coverage)
         raise RecordError(
             f"{record.source}: channel '{name}': too much data missing or invalid within "
-            f"±{half_width_s:g} s of axle time(s) {listed}; expected at most "
-            f"{100 * max_missing:g} % missing")
-    return coverage
+            f"±{half_width_s:g} s of every axle time: {listed}; expected at most "
+            f"{100 * max_missing:g} % missing near at least one axle")
+    return coverage, short
 
 
 # --- writing -------------------------------------------------------------------------------

@@ -207,7 +207,7 @@ def verify_fit(fit, train, *, channel=None, params="paper-table1",
     simulated = simulate_at_sensors(track, train, p, [a.wheel_load_N for a in fit.axles],
                                     (c.sensor_x_m,), t, dt=dt, dx=dx)[0]
     rel = p.relative_positions(t, c.sensor_x_m)
-    compared = (np.min(np.abs(rel), axis=1) <= COMPARE_MARGIN_M) & np.isfinite(c.measured_m)
+    compared = (np.min(np.abs(rel), axis=1) <= COMPARE_MARGIN_M) & c.usable
     return VerifyResult(fit, t, c.measured_m, simulated, compared, described,
                         _worst_axles(fit, rel, c.measured_m - simulated, compared), c.name)
 
