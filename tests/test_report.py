@@ -231,3 +231,20 @@ def test_flag_thresholds_on_a_table():
     assert flags["reason"].iloc[1] == "void: 1.00 mm (threshold 1.00 mm)"
     with pytest.raises(ValueError, match="fraction"):
         rp.build_report("x.sqlite", stiffness_drop=15)
+
+
+def test_loads_the_data_do_not_determine_stay_out_of_the_load_statistics():
+    # a gap took one wheel's basin: its load (from its neighbours' tails) is
+    # 0.0 kN with a standard error of 135 kN and must not set the maximum
+    axles = pd.DataFrame({"record_id": [1, 1, 1, 2, 2, 3], "train_id": ["T"] * 5 + ["U"],
+                          "vehicle": 0, "status": ["ok"] * 5 + ["ok"],
+                          "wheel_load_kN": [60.0, 62.0, 0.0, 64.0, 300.0, 70.0],
+                          "wheel_load_se_kN": [0.3, 0.3, 135.0, 0.4, 90.0, 40.0]})
+    kept, left_out = rp.determined_loads(axles)
+    assert left_out == 3 and list(kept["wheel_load_kN"]) == [60.0, 62.0, 64.0]
+    table = rp._axle_table(axles)
+    assert table.columns[3] == "left out (SE > 5 %)"
+    t, u = table.rows
+    assert t[:4] == ["T", "2", "3", "2"] and t[6] == "64.0" and t[7] == "128.0"
+    assert u == ["U", "0", "0", "1", "–", "–", "–", "–"]
+    rp.figure_axle_loads(axles, {})

@@ -34,6 +34,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from . import __version__  # noqa: E402
+from .identify import MAX_REL_SE_LOAD  # noqa: E402
 from .store import SurveyError, open_store  # noqa: E402
 
 __all__ = ["STIFFNESS_DROP_DEFAULT", "VOID_MM_DEFAULT", "Table", "Evidence", "Report",
@@ -410,9 +411,29 @@ def figure_voids(current, flags, *, void_mm):
     return fig
 
 
+def determined_loads(axles):
+    """The wheels of fitted records whose load the data determine.
+
+    A load whose standard error exceeds ``MAX_REL_SE_LOAD`` of it (the fit's
+    own warning threshold: a gap took the axle's basin, or a void trades the
+    loads against its depth) is no measurement and stays out of the load
+    statistics, where it would set the maximum.
+
+    Returns
+    -------
+    determined : pandas.DataFrame
+        The rows of ``axles`` of status ``ok`` with a determined load.
+    n_left_out : int
+        Wheels of status ``ok`` left out.
+    """
+    ok = axles[axles["status"] == "ok"]
+    se_ok = ok["wheel_load_se_kN"] <= MAX_REL_SE_LOAD * ok["wheel_load_kN"].abs().clip(lower=1.0)
+    return ok[se_ok], int((~se_ok).sum())
+
+
 def figure_axle_loads(axles, nominal):
     """Wheel-load distributions per train type and vehicle, nominal loads marked."""
-    ok = axles[axles["status"] == "ok"]
+    ok, _ = determined_loads(axles)
     trains = sorted(ok["train_id"].dropna().unique())
     fig = Figure(figsize=(11, 2.6 * max(len(trains), 1) + 0.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(max(len(trains), 1), 1))
@@ -552,15 +573,20 @@ def _trend_table(trend):
 
 
 def _axle_table(axles):
-    ok = axles[axles["status"] == "ok"]
+    ok, _ = determined_loads(axles)
+    every = axles[axles["status"] == "ok"].groupby("train_id").size()
     rows = []
-    for train, g in ok.groupby("train_id"):
+    for train, n_wheels in every.items():
+        g = ok[ok["train_id"] == train]
         w = g["wheel_load_kN"]
-        rows.append([train, str(g["record_id"].nunique()), str(len(g)), f"{w.median():.1f}",
-                     f"{w.quantile(0.05):.1f} – {w.quantile(0.95):.1f}", f"{w.max():.1f}",
-                     f"{2 * w.max():.1f}"])
-    return Table("Wheel loads by train type", ["train", "passages", "wheels", "median [kN]",
-                                               "5–95 % [kN]", "max [kN]", "max axle load* [kN]"],
+        stats = ([f"{w.median():.1f}", f"{w.quantile(0.05):.1f} – {w.quantile(0.95):.1f}",
+                  f"{w.max():.1f}", f"{2 * w.max():.1f}"] if len(g) else ["–"] * 4)
+        rows.append([train, str(g["record_id"].nunique()), str(len(g)),
+                     str(int(n_wheels) - len(g))] + stats)
+    return Table("Wheel loads by train type", ["train", "passages", "wheels",
+                                               f"left out (SE > {100 * MAX_REL_SE_LOAD:g} %)",
+                                               "median [kN]", "5–95 % [kN]", "max [kN]",
+                                               "max axle load* [kN]"],
                  rows, [False] * len(rows))
 
 
