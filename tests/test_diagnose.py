@@ -248,6 +248,29 @@ def test_samples_the_fit_could_not_use_are_not_analysed():
     assert not verify_fit(fit, train).compared[held].any()
 
 
+@pytest.mark.parametrize("cause, seed", [("clean", 201), ("track_grid_resonance", 2)])
+def test_a_steady_hum_is_the_sensors_not_the_track_grids(cause, seed):
+    # 5 um of 60 Hz mains hum (the generator's is 2 um at 50 Hz): a ringing
+    # with a long decay fits it as well as a track grid's, but it is there
+    # before the train arrives; a real track grid ringing is still named
+    from trackid.diagnose import is_steady
+
+    record, train, _ = hidden_cause_record(cause, seed=seed)
+    z = record.channels["deflection"] + 5e-6 * np.sin(2 * np.pi * 60.0 * record.time + 1.0)
+    d = diagnose(fit_record(replace(record, channels={"deflection": z}), train))
+    ringing = d.finding("track_grid_resonance")
+    line = ringing.steady_line
+    if cause == "clean":
+        assert d.verdict == "none" and is_steady(ringing)
+        assert line["frequency_hz"] == pytest.approx(60.0, abs=0.3)
+        assert line["amplitude_mm"] == pytest.approx(0.005, rel=0.2)
+        assert "steady 60.0 Hz line" in ringing.notes[-1]
+        assert ringing.to_dict()["steady_line_before_train"]["amplitude_mm"] == line["amplitude_mm"]
+    else:
+        assert d.verdict == "track_grid_resonance" and not is_steady(ringing)
+        assert line["amplitude_mm"] < 4 * line["se_mm"]
+
+
 def test_wheel_loads_are_held_at_their_bound():
     rng = np.random.default_rng(0)
     A, E = rng.normal(size=(200, 3)), np.ones((200, 1))

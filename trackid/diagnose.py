@@ -110,6 +110,11 @@ STIFFENING_ZONE_M = 2.5
 #: discrete-support fit is that modulation (DESIGN.md section 4: the track
 #: grid's band is independent of v/a).
 SLEEPER_PASSING_TOLERANCE = 0.05
+#: A ringing is the sensor's steady line (:func:`is_steady`) when the line is
+#: this many standard errors strong before the train arrives ...
+STEADY_LINE_SE = 4.0
+#: ... and its RMS is at least this share of what the ringing explains.
+STEADY_LINE_SHARE = 0.5
 #: The named causes of DESIGN.md section 4, in its order.
 CAUSES = ("foundation_damping", "void_zone", "discrete_supports", "track_grid_resonance",
           "nonlinear_foundation", "sensor_base_motion", "speed_change", "baseline_drift")
@@ -153,6 +158,9 @@ class Context:
     known_loads_kN : numpy.ndarray, optional
         Loads of the axles with no samples of their own (held-out folds): their
         basins' tails still reach the samples and are modelled with these loads.
+    quiet_t_s, quiet_z_mm : numpy.ndarray
+        The record's :func:`quiet_samples` at the full rate: times [s] and
+        deflection, each part's straight line removed [mm].
     """
 
     t_s: np.ndarray
@@ -169,6 +177,8 @@ class Context:
     nearest: np.ndarray
     max_loads_kN: np.ndarray
     known_loads_kN: np.ndarray = None
+    quiet_t_s: np.ndarray = field(default_factory=lambda: np.empty(0))
+    quiet_z_mm: np.ndarray = field(default_factory=lambda: np.empty(0))
 
     @property
     def active(self):
@@ -231,9 +241,12 @@ def context_from_fit(fit, *, channel=None, margin_m=ANALYSIS_MARGIN_M,
              "sensor_shift_s": c.sensor_x_m / v,
              "loads_kN": np.minimum([a.wheel_load_N * 1e-3 for a in axles], upper)}
     noise, rho = noise_model(t, z, rel, lag=step, fallback_m=noise_level(z))
+    quiet = quiet_samples(t, z, rel)
+    quiet_t, quiet_z = (np.concatenate(x) for x in zip(*quiet)) if quiet else (np.empty(0),) * 2
     return Context(t[rows], z[rows] * 1e3, p.t_ref_s, p.offsets_m.copy(),
                    bogie[nearest[rows]] % 2, noise * 1e3, rho, fit.ei, start,
-                   (float(times.min()), float(times.max())), fs, nearest[rows], upper)
+                   (float(times.min()), float(times.max())), fs, nearest[rows], upper,
+                   quiet_t_s=quiet_t, quiet_z_mm=quiet_z * 1e3)
 
 
 def _bogie_index(offsets_m, max_spacing_m=3.5):
@@ -827,26 +840,65 @@ def effective_fraction(rho):
     return (1 - rho) / (1 + rho)
 
 
-def noise_model(t, z, rel, *, clearance_m=8.0, lag=1, fallback_m=0.0):
-    """Noise level [m] and lag-``lag`` autocorrelation of a record, from its lead-in.
+def quiet_samples(t, z, rel, *, clearance_m=8.0):
+    """The samples that carry only the sensor's noise, each part with its straight line removed.
 
     The samples before the first axle comes within ``clearance_m`` carry only
     the sensor's noise (white, mains hum, quantisation); between and after the
     axles a voided rail may still ring. A straight line is removed so that a
     slow drift does not count as noise. With fewer than 200 such samples the
-    tail after the train is used as well, and failing that ``fallback_m``
-    with no correlation.
+    tail after the train is used as well.
+
+    Returns
+    -------
+    list of (numpy.ndarray, numpy.ndarray)
+        (times [s], detrended deflection [as z]) per part of at least 200 samples.
     """
     ok = np.isfinite(z)
     lead = ok & (rel[:, 0] > clearance_m)
     tail = ok & (rel[:, -1] < -clearance_m)
     parts = [np.flatnonzero(lead)] + ([np.flatnonzero(tail)] if lead.sum() < 200 else [])
-    parts = [i for i in parts if i.size >= 200]
-    if not parts:
+    return [(t[i], z[i] - np.polyval(np.polyfit(t[i], z[i], 1), t[i])) for i in parts if i.size >= 200]
+
+
+def noise_model(t, z, rel, *, clearance_m=8.0, lag=1, fallback_m=0.0):
+    """Noise level [m] and lag-``lag`` autocorrelation of a record, from its
+    :func:`quiet_samples`; ``fallback_m`` with no correlation where it has none."""
+    res = [q for _, q in quiet_samples(t, z, rel, clearance_m=clearance_m)]
+    if not res:
         return fallback_m, 0.0
-    res = [z[i] - np.polyval(np.polyfit(t[i], z[i], 1), t[i]) for i in parts]
     rho = float(np.mean([q[lag:] @ q[:-lag] / max(q @ q, 1e-300) for q in res]))
     return float(np.std(np.concatenate(res))), rho
+
+
+def steady_line(ctx, frequency_hz, half_width_hz):
+    """The strongest steady sinusoid near ``frequency_hz`` in the record's quiet samples.
+
+    A track rings only while wheels roll near the sensor; an oscillation
+    already there before the train arrives is the sensor's (mains hum, a
+    carrier amplifier's ripple), not the track's. The amplitude is fitted by
+    least squares over the quiet samples (:func:`quiet_samples`) at
+    frequencies within ``half_width_hz`` plus the quiet samples' own
+    resolution, 1 / duration, of ``frequency_hz``.
+
+    Returns
+    -------
+    frequency_hz, amplitude_mm, se_mm : float
+        The line's frequency [Hz] and amplitude [mm], and the amplitude's
+        standard error under white noise, noise sqrt(2 / n) [mm]; NaN
+        without quiet samples.
+    """
+    t, z = ctx.quiet_t_s, ctx.quiet_z_mm
+    if t.size < 200:
+        return float("nan"), float("nan"), float("nan")
+    width = half_width_hz + 1.0 / max(np.ptp(t), 1e-3)
+    grid = np.linspace(frequency_hz - width, frequency_hz + width, 41)
+    amps = []
+    for f in grid:
+        X = np.column_stack([np.cos(2 * np.pi * f * t), np.sin(2 * np.pi * f * t)])
+        amps.append(float(np.hypot(*np.linalg.lstsq(X, z, rcond=None)[0])))
+    k = int(np.argmax(amps))
+    return float(grid[k]), amps[k], float(np.std(z) * np.sqrt(2.0 / t.size))
 
 
 def holdout_rms(model, ctx, fitted):
@@ -890,6 +942,9 @@ class Finding:
     #: discrete_supports only, where a ringing shares its frequency
     #: (:func:`load_scaling_delta_bic`); NaN otherwise
     load_scaling_delta_bic: float = float("nan")
+    #: track_grid_resonance only: :func:`steady_line` at the ringing's frequency
+    #: (``frequency_hz``, ``amplitude_mm``, ``se_mm``); None otherwise
+    steady_line: dict = None
 
     @property
     def explained_mm(self):
@@ -904,6 +959,8 @@ class Finding:
                 "holdout_rms_after_mm": self.holdout_rms_after_mm,
                 "delta_bic_over_nested": self.beats,
                 "load_scaling_delta_bic": finite_or_none(self.load_scaling_delta_bic),
+                "steady_line_before_train": (None if self.steady_line is None else
+                                             {k: finite_or_none(v) for k, v in self.steady_line.items()}),
                 "notes": list(self.notes),
                 "seconds": self.seconds}
 
@@ -925,16 +982,28 @@ def explained_threshold_mm(cause, noise_mm):
     return EXTENSIONS[cause].min_explained * noise_mm
 
 
+def is_steady(finding):
+    """The finding's ringing is a steady line of the sensor: :func:`steady_line`
+    finds it before the train arrives, ``STEADY_LINE_SE`` standard errors
+    strong, with an RMS (amplitude / sqrt 2) of at least ``STEADY_LINE_SHARE``
+    of what the ringing explains."""
+    line = finding.steady_line
+    return bool(line is not None and line["amplitude_mm"] > STEADY_LINE_SE * line["se_mm"]
+                and line["amplitude_mm"] / np.sqrt(2.0) >= STEADY_LINE_SHARE * finding.explained_mm)
+
+
 def is_candidate(finding, noise_mm):
     """The finding lowers the BIC by ``MIN_DELTA_BIC``, explains at least
-    its model's ``min_explained`` noise levels of RMS, and its model's defining
+    its model's ``min_explained`` noise levels of RMS, its model's defining
     parameter (``Model.defining``) is two standard errors from zero and, if
-    a deflection [mm], beyond the noise."""
+    a deflection [mm], beyond the noise, and its ringing (if any) is not
+    there before the train (:func:`is_steady`)."""
     name = EXTENSIONS[finding.cause].defining
     floor = 0.0 if name is None else max(2 * finding.se[name], noise_mm if name.endswith("_mm") else 0.0)
     return (finding.delta_bic <= -MIN_DELTA_BIC
             and finding.explained_mm >= explained_threshold_mm(finding.cause, noise_mm)
-            and (name is None or abs(finding.parameters[name]) > floor))
+            and (name is None or abs(finding.parameters[name]) > floor)
+            and not is_steady(finding))
 
 
 def at_sleeper_passing(ringing, discrete):
@@ -1108,6 +1177,16 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
         found["discrete_supports"] = replace(
             sleepers, load_scaling_delta_bic=load_scaling_delta_bic(ctx, fits["discrete_supports"]),
             seconds=sleepers.seconds + time.perf_counter() - t0)
+    if ringing is not None:
+        th = fits["track_grid_resonance"].parameters
+        f, amp, se = steady_line(ctx, th["frequency_hz"], spectral_half_width_hz(th["decay_s"]))
+        ringing = found["track_grid_resonance"] = replace(
+            ringing, steady_line={"frequency_hz": f, "amplitude_mm": amp, "se_mm": se})
+        if is_steady(ringing):
+            found["track_grid_resonance"] = replace(ringing, notes=ringing.notes + (
+                f"a steady {f:.1f} Hz line of {amp * 1e3:.1f} um amplitude is in the record before "
+                "the train arrives: the sensor's (mains hum, an amplifier's ripple), not the track "
+                "grid, which rings only while wheels pass",))
     findings = [found[c] for c in causes]
     # held-out axles only for the candidates: the others cannot win the verdict
     candidates = [i for i, f in enumerate(findings) if is_candidate(f, ctx.noise_mm)]
