@@ -193,6 +193,37 @@ def test_a_gap_near_an_axle_is_fitted_around_and_flagged(tmp_path, catalogue):
     assert res.converged and not res.fitted[np.isnan(z2)].any()
 
 
+def test_isolated_spikes_are_left_out_of_the_fit_and_the_diagnosis(tmp_path, catalogue):
+    from trackid.diagnose import context_from_fit
+    from trackid.identify import fit_record
+    from trackid.passage import isolated_spikes
+
+    train = catalogue["RBDe560"]
+    rec = synth.elastic_line_record(train, speed_m_s=30, L_m=0.7, seed=4)
+    rng = np.random.default_rng(7)
+    z = rec.channels["deflection"].copy()
+    at = np.sort(rng.choice(np.arange(10, z.size - 10), 10, replace=False))
+    z[at] += rng.choice([-1.0, 1.0], 10) * rng.uniform(0.1e-3, 0.5e-3, 10)   # 20-100 noise levels
+    z[at[0] + 1] = z[at[0]]                                                  # one spike two samples long
+    path = write_record(tmp_path / "spikes.csv", rec.__class__(
+        **{**rec.__dict__, "channels": {"deflection": z}}))
+    back = read_record(path)
+    res, clean = fit_record(back, train), fit_record(rec, train)
+    [note] = [n for n in res.notes if "spike" in n]
+    assert note.startswith("deflection: 11 isolated spike(s)")
+    assert not res.channels[0].usable[at].any() and res.channels[0].usable.sum() == z.size - 11
+    loads = np.array([a.wheel_load_N for a in res.axles])
+    np.testing.assert_allclose(loads, [a.wheel_load_N for a in clean.axles], rtol=0.005)
+    # the noise the diagnosis measures its findings against is the sensor's, not the spikes'
+    assert context_from_fit(res).noise_mm == pytest.approx(context_from_fit(clean).noise_mm, rel=0.05)
+    assert back.channels["deflection"][at[3]] == pytest.approx(z[at[3]], abs=1e-9)   # kept as read
+    # a coarsely sampled fast passage over a void has cusps, not spikes
+    coarse = synth.elastic_line_record(train, speed_m_s=45, L_m=0.6, z_void_m=3e-3, seed=3,
+                                       sampling_rate_hz=500.0)
+    zc = coarse.channels["deflection"]
+    assert not isolated_spikes(zc, np.isfinite(zc)).any()
+
+
 def test_upward_positive_sensor_is_refused_and_invert_fits_it(tmp_path, capsys, catalogue):
     rec = synth.elastic_line_record(catalogue["RBDe560"], speed_m_s=30, L_m=0.7, seed=1)
     flipped = rec.__class__(**{**rec.__dict__, "channels": {"deflection": -rec.channels["deflection"]}})

@@ -27,8 +27,8 @@ import numpy as np
 
 from . import elastic
 from .params import EI_UIC60
-from .passage import (WINDOW_DEFAULT, check_downward_positive, find_passage, group_axles,
-                      window_assignment)
+from .passage import (SPIKE_NOISE_LEVELS, WINDOW_DEFAULT, check_downward_positive, find_passage,
+                      group_axles, isolated_spikes, window_assignment)
 from .record import RecordError, finite_or_none
 
 #: Axles each side of a window's own axle whose elastic line enters its model.
@@ -871,14 +871,22 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
             source=f"{record.source} [{name}]" if len(names) > 1 else record.source,
             train_name=f"train {train.id}", **options)
 
+    spiked = []
     for name in names:
         z = record.channels[name]
         usable = record.valid[name] & np.isfinite(z)
+        spikes = isolated_spikes(z, usable)
+        if spikes.any():
+            usable &= ~spikes
+            at = ", ".join(f"{x:.4f}" for x in t[spikes][:5]) + (", ..." if spikes.sum() > 5 else "")
+            spiked.append(f"{name}: {int(spikes.sum())} isolated spike(s) more than "
+                          f"{SPIKE_NOISE_LEVELS:g} noise levels off their neighbours left out "
+                          f"of the fit (at {at} s)")
         check_downward_positive(z, usable, record.source, name)
         data[name] = (z, usable)
         peaks, passages[name] = match(name)
         noise[name] = peaks.noise_m
-    notes = list(record.notes)
+    notes = list(record.notes) + spiked
     if len(names) > 1:
         depth = {c: basin_depth(*data[c]) for c in names}
         _agree_on_direction(passages, depth, match, notes)

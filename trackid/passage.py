@@ -12,6 +12,7 @@ instead. Positions are measured along the direction of travel.
 from dataclasses import dataclass, replace
 
 import numpy as np
+import pandas as pd
 from scipy import optimize, signal
 
 from .elastic import shape_function
@@ -163,6 +164,58 @@ def noise_level(z):
     if d.size < 2:
         return 0.0
     return float(1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(2.0))
+
+
+#: A sample this many noise levels off the running median of its neighbours is a spike.
+SPIKE_NOISE_LEVELS = 8.0
+
+
+def isolated_spikes(z, usable, *, threshold=SPIKE_NOISE_LEVELS, width=5):
+    """Samples that jump off their neighbours and back: electrical spikes, not deflection.
+
+    One sample, or two in a row, that lies more than ``threshold`` noise
+    levels (:func:`noise_level` of the usable samples) off the running median
+    of the ``width`` samples about it and as far off the straight lines that
+    the two samples before it and the two after it continue to it, on the
+    same side. A deflection basin changes over many samples (L / v at 45 m/s
+    is 37 samples at 2.4 kHz, 8 at 500 Hz): where a coarsely sampled basin or
+    the cusp of a void's closing moves the running median, the signal still
+    continues its slopes from either side.
+
+    Parameters
+    ----------
+    z : numpy.ndarray
+        Deflection [m].
+    usable : numpy.ndarray of bool
+        Samples that may be fitted; only these are tested.
+    threshold : float
+        Noise levels [-].
+    width : int
+        Samples of the running median (odd).
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        True at the spikes.
+    """
+    zu = np.where(usable, z, np.nan)
+    limit = threshold * noise_level(zu[usable])
+    spikes = np.zeros(z.size, bool)
+    if not limit > 0:
+        return spikes
+    med = pd.Series(zu).rolling(width, center=True, min_periods=3).median().to_numpy()
+    off = np.flatnonzero(np.abs(zu - med) > limit)
+    # runs of one or two samples off the median, and off the straight lines the
+    # two samples on either side continue them by (a cusp of the signal is not)
+    for run in np.split(off, np.flatnonzero(np.diff(off) > 1) + 1):
+        if not 1 <= run.size <= 2 or run[0] < 2 or run[-1] > z.size - 3:
+            continue
+        a, b = run[0], run[-1]
+        left = zu[a] - (2 * zu[a - 1] - zu[a - 2])
+        right = zu[b] - (2 * zu[b + 1] - zu[b + 2])
+        if abs(left) > limit and abs(right) > limit and np.sign(left) == np.sign(right):
+            spikes[run] = True
+    return spikes
 
 
 def check_downward_positive(z, valid, source="<record>", channel="deflection"):
