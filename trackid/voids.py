@@ -429,7 +429,8 @@ def _samples(passage, record, channel_fits):
         z = record.channels[c.name]
         near = (np.min(np.abs(passage.relative_positions(record.time, c.sensor_x_m)), axis=1)
                 <= SAMPLE_MARGIN_M)
-        rows = np.flatnonzero(near & record.valid[c.name] & np.isfinite(z))[::step]
+        # the fit's usable samples: valid, finite and no isolated spike
+        rows = np.flatnonzero(near & c.usable)[::step]
         samples.append(rows)
         measured.append(z[rows] - c.zero_offset_m)
     return samples, measured
