@@ -271,6 +271,23 @@ def test_a_steady_hum_is_the_sensors_not_the_track_grids(cause, seed):
         assert line["amplitude_mm"] < 4 * line["se_mm"]
 
 
+def test_a_steady_line_is_measured_in_the_quiet_samples():
+    from types import SimpleNamespace
+    from trackid.diagnose import steady_line
+
+    rng = np.random.default_rng(3)
+    t = np.arange(720) / 2400.0                      # a 0.3 s lead-in
+    z = 0.004 * np.cos(2 * np.pi * 59.6 * t + 0.7) + rng.normal(0.0, 0.005, t.size)
+    f, amp, se = steady_line(SimpleNamespace(quiet_t_s=t, quiet_z_mm=z), 58.0, 1.0)
+    assert se == pytest.approx(0.005 * np.sqrt(2 / 720), rel=0.15)
+    assert f == pytest.approx(59.6, abs=0.5) and amp == pytest.approx(0.004, abs=3 * se)
+    # noise alone: the strongest line of the window is a few standard errors
+    f, amp, se = steady_line(SimpleNamespace(quiet_t_s=t, quiet_z_mm=z - 0.004 * np.cos(
+        2 * np.pi * 59.6 * t + 0.7)), 58.0, 1.0)
+    assert amp < 4 * se
+    assert np.isnan(steady_line(SimpleNamespace(quiet_t_s=t[:100], quiet_z_mm=z[:100]), 58.0, 1.0)[1])
+
+
 def test_wheel_loads_are_held_at_their_bound():
     rng = np.random.default_rng(0)
     A, E = rng.normal(size=(200, 3)), np.ones((200, 1))
