@@ -261,13 +261,13 @@ def test_a_steady_hum_is_the_sensors_not_the_track_grids(cause, seed):
     ringing = d.finding("track_grid_resonance")
     line = ringing.steady_line
     if cause == "clean":
-        assert d.verdict == "none" and is_steady(ringing)
+        assert d.verdict == "none" and is_steady(ringing, d.noise_mm)
         assert line["frequency_hz"] == pytest.approx(60.0, abs=0.3)
         assert line["amplitude_mm"] == pytest.approx(0.005, rel=0.2)
         assert "steady 60.0 Hz line" in ringing.notes[-1]
         assert ringing.to_dict()["steady_line_before_train"]["amplitude_mm"] == line["amplitude_mm"]
     else:
-        assert d.verdict == "track_grid_resonance" and not is_steady(ringing)
+        assert d.verdict == "track_grid_resonance" and not is_steady(ringing, d.noise_mm)
         assert line["amplitude_mm"] < 4 * line["se_mm"]
 
 

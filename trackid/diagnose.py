@@ -110,11 +110,9 @@ STIFFENING_ZONE_M = 2.5
 #: discrete-support fit is that modulation (DESIGN.md section 4: the track
 #: grid's band is independent of v/a).
 SLEEPER_PASSING_TOLERANCE = 0.05
-#: A ringing is the sensor's steady line (:func:`is_steady`) when the line is
-#: this many standard errors strong before the train arrives ...
+#: A steady line before the train (:func:`steady_line`) this many standard
+#: errors strong is the sensor's, and a ringing must explain beyond it.
 STEADY_LINE_SE = 4.0
-#: ... and its RMS is at least this share of what the ringing explains.
-STEADY_LINE_SHARE = 0.5
 #: The named causes of DESIGN.md section 4, in its order.
 CAUSES = ("foundation_damping", "void_zone", "discrete_supports", "track_grid_resonance",
           "nonlinear_foundation", "sensor_base_motion", "speed_change", "baseline_drift")
@@ -982,28 +980,40 @@ def explained_threshold_mm(cause, noise_mm):
     return EXTENSIONS[cause].min_explained * noise_mm
 
 
-def is_steady(finding):
-    """The finding's ringing is a steady line of the sensor: :func:`steady_line`
-    finds it before the train arrives, ``STEADY_LINE_SE`` standard errors
-    strong, with an RMS (amplitude / sqrt 2) of at least ``STEADY_LINE_SHARE``
-    of what the ringing explains."""
+def beyond_steady_line_mm(finding):
+    """RMS the finding explains beyond the sensor's steady line [mm].
+
+    Where :func:`steady_line` finds a line ``STEADY_LINE_SE`` standard errors
+    strong before the train arrives, the line would explain its RMS
+    (amplitude / sqrt 2) in the passage too, whatever the track does: the
+    finding's explained RMS less that, in quadrature. Else the explained RMS.
+    """
     line = finding.steady_line
-    return bool(line is not None and line["amplitude_mm"] > STEADY_LINE_SE * line["se_mm"]
-                and line["amplitude_mm"] / np.sqrt(2.0) >= STEADY_LINE_SHARE * finding.explained_mm)
+    if line is None or not line["amplitude_mm"] > STEADY_LINE_SE * line["se_mm"]:
+        return finding.explained_mm
+    return float(np.sqrt(max(finding.explained_mm ** 2 - line["amplitude_mm"] ** 2 / 2.0, 0.0)))
+
+
+def is_steady(finding, noise_mm):
+    """The finding's ringing is mostly the sensor's steady line: beyond it
+    (:func:`beyond_steady_line_mm`) it explains less than its threshold,
+    which it explains in all."""
+    return bool(finding.explained_mm >= explained_threshold_mm(finding.cause, noise_mm)
+                > beyond_steady_line_mm(finding))
 
 
 def is_candidate(finding, noise_mm):
     """The finding lowers the BIC by ``MIN_DELTA_BIC``, explains at least
     its model's ``min_explained`` noise levels of RMS, its model's defining
     parameter (``Model.defining``) is two standard errors from zero and, if
-    a deflection [mm], beyond the noise, and its ringing (if any) is not
-    there before the train (:func:`is_steady`)."""
+    a deflection [mm], beyond the noise; a ringing's explained RMS is
+    counted beyond the steady line the record shows before the train
+    (:func:`beyond_steady_line_mm`)."""
     name = EXTENSIONS[finding.cause].defining
     floor = 0.0 if name is None else max(2 * finding.se[name], noise_mm if name.endswith("_mm") else 0.0)
     return (finding.delta_bic <= -MIN_DELTA_BIC
-            and finding.explained_mm >= explained_threshold_mm(finding.cause, noise_mm)
-            and (name is None or abs(finding.parameters[name]) > floor)
-            and not is_steady(finding))
+            and beyond_steady_line_mm(finding) >= explained_threshold_mm(finding.cause, noise_mm)
+            and (name is None or abs(finding.parameters[name]) > floor))
 
 
 def at_sleeper_passing(ringing, discrete):
@@ -1182,11 +1192,12 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
         f, amp, se = steady_line(ctx, th["frequency_hz"], spectral_half_width_hz(th["decay_s"]))
         ringing = found["track_grid_resonance"] = replace(
             ringing, steady_line={"frequency_hz": f, "amplitude_mm": amp, "se_mm": se})
-        if is_steady(ringing):
+        if is_steady(ringing, ctx.noise_mm):
             found["track_grid_resonance"] = replace(ringing, notes=ringing.notes + (
                 f"a steady {f:.1f} Hz line of {amp * 1e3:.1f} um amplitude is in the record before "
                 "the train arrives: the sensor's (mains hum, an amplifier's ripple), not the track "
-                "grid, which rings only while wheels pass",))
+                "grid, which rings only while wheels pass; beyond it the ringing explains "
+                f"{beyond_steady_line_mm(ringing) * 1e3:.1f} um RMS, under its threshold",))
     findings = [found[c] for c in causes]
     # held-out axles only for the candidates: the others cannot win the verdict
     candidates = [i for i, f in enumerate(findings) if is_candidate(f, ctx.noise_mm)]
