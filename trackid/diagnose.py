@@ -238,8 +238,8 @@ def context_from_fit(fit, *, channel=None, margin_m=ANALYSIS_MARGIN_M,
     start = {"L_m": c.summary.L_m, "shift_s": -t0 / v, "speed_m_s": v,
              "sensor_shift_s": c.sensor_x_m / v,
              "loads_kN": np.minimum([a.wheel_load_N * 1e-3 for a in axles], upper)}
-    noise, rho = noise_model(t, z, rel, lag=step, fallback_m=noise_level(z))
     quiet = quiet_samples(t, z, rel)
+    noise, rho = noise_model(quiet, lag=step, fallback_m=noise_level(z))
     quiet_t, quiet_z = (np.concatenate(x) for x in zip(*quiet)) if quiet else (np.empty(0),) * 2
     return Context(t[rows], z[rows] * 1e3, p.t_ref_s, p.offsets_m.copy(),
                    bogie[nearest[rows]] % 2, noise * 1e3, rho, fit.ei, start,
@@ -859,10 +859,10 @@ def quiet_samples(t, z, rel, *, clearance_m=8.0):
     return [(t[i], z[i] - np.polyval(np.polyfit(t[i], z[i], 1), t[i])) for i in parts if i.size >= 200]
 
 
-def noise_model(t, z, rel, *, clearance_m=8.0, lag=1, fallback_m=0.0):
-    """Noise level [m] and lag-``lag`` autocorrelation of a record, from its
-    :func:`quiet_samples`; ``fallback_m`` with no correlation where it has none."""
-    res = [q for _, q in quiet_samples(t, z, rel, clearance_m=clearance_m)]
+def noise_model(quiet, *, lag=1, fallback_m=0.0):
+    """Noise level [as z] and lag-``lag`` autocorrelation of a record, from its
+    :func:`quiet_samples` ``quiet``; ``fallback_m`` with no correlation where it has none."""
+    res = [q for _, q in quiet]
     if not res:
         return fallback_m, 0.0
     rho = float(np.mean([q[lag:] @ q[:-lag] / max(q @ q, 1e-300) for q in res]))
