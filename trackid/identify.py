@@ -1100,7 +1100,7 @@ def _result(record, names, x, train, passage, groups, n_g, grouping, sol, whole,
                     for i in range(n)), key=lambda a: a.index)
     sd = np.sqrt(np.maximum(np.diag(sol.cov), 1e-300))
     corr = sol.cov / np.outer(sd, sd)
-    per_channel, warnings = [], gap_warnings(names, missing, order, sol, window)
+    per_channel, warnings = [], gap_warnings(names, missing, order, sol.F_kN, se, window)
     for c, name in enumerate(names):
         gfits = _groups_out(sol, groups, order, ei, range(c * n_g, (c + 1) * n_g))
         if alone[c] is not None:
@@ -1132,7 +1132,7 @@ MAX_RESIDUAL_TO_NOISE = 4.0
 MAX_LOAD_TO_NOMINAL = 1.5
 
 
-def gap_warnings(names, missing, order, sol, window):
+def gap_warnings(names, missing, order, loads_kN, se_kN, window):
     """Say which axles a gap left with less than 80 % of their samples, per channel.
 
     Their loads are fitted from the samples that remain (their flanks, the
@@ -1146,20 +1146,20 @@ def gap_warnings(names, missing, order, sol, window):
         Per channel, :func:`trackid.io.check_coverage`'s (coverage, short).
     order : numpy.ndarray
         Catalogue index of each axle in passage order.
-    sol : _Solution
+    loads_kN, se_kN : numpy.ndarray
+        Fitted wheel loads and their standard errors, passage order [kN].
     window : float
         Half-width of the fit window in multiples of L [-]; the coverage is
         counted over that window of a typical track (L = 0.7 m).
     """
-    se = np.sqrt(np.maximum(np.diag(sol.cov), 0.0))
     out = []
     for name in names:
         coverage, short = missing[name]
         prefix = "" if len(names) == 1 else f"channel {name}: "
         out += [f"{prefix}axle {int(order[i])} at {coverage[i][0]:.3f} s: "
                 f"{100 * coverage[i][1]:.0f} % of the samples within ±{window * 0.7:.1f} m of it "
-                f"missing or invalid; its load {sol.F_kN[i]:.1f} kN is fitted from the rest "
-                f"(standard error {se[i]:.1f} kN)" for i in short]
+                f"missing or invalid; its load {loads_kN[i]:.1f} kN is fitted from the rest "
+                f"(standard error {se_kN[i]:.1f} kN)" for i in short]
     return out
 
 
