@@ -34,6 +34,7 @@ CASES = [
     ("nonlinear_foundation", 2, "stiffening_ratio", "stiffening_ratio", 0.35),
     # the frequency of the track grid under a wheel (trackid.hidden.track_grid_frequency_hz)
     ("track_grid_resonance", 2, "frequency_hz", "frequency_hz", 0.25),
+    ("zero_line_step", 2, "step_mm", "step_mm", 0.05),
 ]
 
 
@@ -286,6 +287,60 @@ def test_a_steady_line_is_measured_in_the_quiet_samples():
         2 * np.pi * 59.6 * t + 0.7)), 58.0, 1.0)
     assert amp < 4 * se
     assert np.isnan(steady_line(SimpleNamespace(quiet_t_s=t[:100], quiet_z_mm=z[:100]), 58.0, 1.0)[1])
+
+
+def test_a_step_of_the_zero_line_is_found_where_it_happened():
+    d, truth = diagnosed("zero_line_step", 2)
+    f = d.finding("zero_line_step")
+    assert abs(f.parameters["step_time_s"] - truth["step_time_s"]) < 3 * f.se["step_time_s"] < 1e-3
+    assert abs(f.parameters["step_mm"] - truth["step_mm"]) < 3 * f.se["step_mm"]
+    # the quiet samples before and after the train show the same jump
+    change = f.to_dict()["zero_line_change_across_train"]
+    assert change["change_mm"] == pytest.approx(truth["step_mm"], abs=max(3 * change["se_mm"], 0.001))
+
+
+def test_a_step_is_named_only_where_the_zero_line_moves_across_the_train():
+    from trackid.diagnose import step_confirmed
+
+    def step(change_mm, se_mm, step_mm=0.02):
+        return _finding("zero_line_step", -500.0, 0.5, parameters={"step_mm": step_mm},
+                        zero_line_change={"change_mm": change_mm, "se_mm": se_mm})
+    assert step_confirmed(step(0.021, 0.0005))
+    assert verdict([step(0.021, 0.0005)], 0.01) == "zero_line_step"
+    # over a void the step fits the offset while the loads are near; the zero line does not move,
+    # and where the rail still rings after the train the change is not known well enough
+    assert not step_confirmed(step(0.0002, 0.0005))
+    assert not step_confirmed(step(-0.003, 0.08, step_mm=0.25))
+    assert verdict([step(0.0002, 0.0005)], 0.01) == "none"
+    # a drift keeps moving the zero line before and after the passage
+    assert not step_confirmed(step(0.045, 0.0005))
+    assert not step_confirmed(step(float("nan"), float("nan")))
+
+
+def test_the_step_scan_is_the_least_squares_step_at_every_split():
+    from trackid.diagnose import step_scan
+
+    rng = np.random.default_rng(5)
+    r = rng.normal(0.0, 0.3, 60) + np.where(np.arange(60) > 40, 1.5, 0.0)
+    gain = step_scan(r)
+    for k in (0, 17, 40, 58):
+        X = np.column_stack([np.ones(60), np.arange(60) > k])
+        rss = np.sum((r - X @ np.linalg.lstsq(X, r, rcond=None)[0]) ** 2)
+        assert gain[k] == pytest.approx(np.sum((r - r.mean()) ** 2) - rss)
+    assert np.argmax(gain) == 40
+
+
+def test_the_zero_line_change_is_read_before_and_after_the_train():
+    from trackid.diagnose import zero_line_change
+
+    rng = np.random.default_rng(2)
+    n = 3000
+    rel = np.linspace(20.0, -20.0, n)[:, None] + np.array([0.0, -5.0])[None, :]
+    z = rng.normal(0.0, 5e-6, n) + np.where(np.arange(n) > n // 2, 20e-6, 0.0)
+    change, se = zero_line_change(z, rel)
+    assert se == pytest.approx(5e-6 * np.sqrt(1 / 900 + 1 / 1275), rel=0.15)
+    assert abs(change - 20e-6) < 3 * se
+    assert np.isnan(zero_line_change(z[:1000], rel[:1000])[0])
 
 
 def test_wheel_loads_are_held_at_their_bound():

@@ -21,6 +21,10 @@ The base model is Eq. (10) with one L for the passage, a constant offset
 
 ======================  =====================================================
 ``baseline_drift``      zero line + Legendre P1, P2 of time (2 coefficients)
+``zero_line_step``      zero line that jumps once, at a time searched over the
+                        samples (2: time, height): a knock on the reference
+                        beam; not in DESIGN.md's list, added because the drift
+                        and base-motion extensions took such a jump for theirs
 ``speed_change``        s(t) = v t + a t^2 / 2 (1: a)
 ``foundation_damping``  steady state of a moving load on a viscoelastic Winkler
                         beam, Fryba (1: eta; track mass of Table 1)
@@ -113,9 +117,15 @@ SLEEPER_PASSING_TOLERANCE = 0.05
 #: A steady line before the train (:func:`steady_line`) this many standard
 #: errors strong is the sensor's, and a ringing must explain beyond it.
 STEADY_LINE_SE = 4.0
+#: A step of the zero line is named only where the zero line after the train
+#: differs from the one before by the fitted step, within this share of it
+#: (and two standard errors): a jump that the quiet samples do not show is
+#: the passage's misfit (over a void, an offset while the loads are near).
+STEP_CONFIRMATION = 0.5
 #: The named causes of DESIGN.md section 4, in its order.
 CAUSES = ("foundation_damping", "void_zone", "discrete_supports", "track_grid_resonance",
-          "nonlinear_foundation", "sensor_base_motion", "speed_change", "baseline_drift")
+          "nonlinear_foundation", "sensor_base_motion", "speed_change", "baseline_drift",
+          "zero_line_step")
 
 
 # --------------------------------------------------------------------------- context
@@ -159,6 +169,11 @@ class Context:
     quiet_t_s, quiet_z_mm : numpy.ndarray
         The record's :func:`quiet_samples` at the full rate: times [s] and
         deflection, each part's straight line removed [mm].
+    zero_change_mm : tuple
+        :func:`zero_line_change` of the record: (change, standard error) [mm].
+    zero_step_mm : numpy.ndarray, optional
+        A step of the zero line found in the record (:func:`corrected_for_step`),
+        part of every model's prediction [mm].
     """
 
     t_s: np.ndarray
@@ -177,6 +192,8 @@ class Context:
     known_loads_kN: np.ndarray = None
     quiet_t_s: np.ndarray = field(default_factory=lambda: np.empty(0))
     quiet_z_mm: np.ndarray = field(default_factory=lambda: np.empty(0))
+    zero_change_mm: tuple = (float("nan"), float("nan"))
+    zero_step_mm: np.ndarray = None
 
     @property
     def active(self):
@@ -190,7 +207,8 @@ class Context:
     def subset(self, rows):
         """The context restricted to samples ``rows``."""
         return replace(self, t_s=self.t_s[rows], z_mm=self.z_mm[rows], fold=self.fold[rows],
-                       nearest=self.nearest[rows])
+                       nearest=self.nearest[rows],
+                       zero_step_mm=None if self.zero_step_mm is None else self.zero_step_mm[rows])
 
     def relative_m(self, shift_s, speed_m_s, acceleration_m_s2=0.0):
         """Sensor minus axle position, (n, n_axles) [m], positive while the axle approaches."""
@@ -244,7 +262,8 @@ def context_from_fit(fit, *, channel=None, margin_m=ANALYSIS_MARGIN_M,
     return Context(t[rows], z[rows] * 1e3, p.t_ref_s, p.offsets_m.copy(),
                    bogie[nearest[rows]] % 2, noise * 1e3, rho, fit.ei, start,
                    (float(times.min()), float(times.max())), fs, nearest[rows], upper,
-                   quiet_t_s=quiet_t, quiet_z_mm=quiet_z * 1e3)
+                   quiet_t_s=quiet_t, quiet_z_mm=quiet_z * 1e3,
+                   zero_change_mm=tuple(1e3 * np.array(zero_line_change(z, rel))))
 
 
 def _bogie_index(offsets_m, max_spacing_m=3.5):
@@ -490,15 +509,45 @@ def _base_design(ctx, th, loads):
     return elastic_columns(rel, th["L_m"], ctx.ei), _offset(ctx), None
 
 
-def _legendre_time(ctx):
+def passage_time(ctx, t_s=None):
+    """Time within the passage, -1 at the first axle's passing and 1 at the last's [-]
+    (at the analysis samples, or at ``t_s``)."""
     lo, hi = ctx.span_s
-    x = np.clip((2 * ctx.t_s - lo - hi) / max(hi - lo, 1e-9), -1.5, 1.5)
+    return (2 * (ctx.t_s if t_s is None else t_s) - lo - hi) / max(hi - lo, 1e-9)
+
+
+def passage_time_s(ctx, x):
+    """The record time [s] of passage time ``x`` (:func:`passage_time`)."""
+    lo, hi = ctx.span_s
+    return 0.5 * (lo + hi + x * (hi - lo))
+
+
+def _legendre_time(ctx):
+    x = np.clip(passage_time(ctx), -1.5, 1.5)
     return np.column_stack([x, 1.5 * x * x - 0.5])
 
 
 def _drift_design(ctx, th, loads):
     a, e, _ = _base_design(ctx, th, loads)
     return a, np.hstack([e, _legendre_time(ctx)]), None
+
+
+def _step_column(ctx, step_at):
+    return (passage_time(ctx) >= step_at).astype(float)
+
+
+def _step_design(ctx, th, loads):
+    a, e, _ = _base_design(ctx, th, loads)
+    return a, np.hstack([e, _step_column(ctx, th["step_at"])[:, None]]), None
+
+
+def corrected_for_step(ctx, step):
+    """The context with the fitted step of the zero line ``step`` (an
+    ExtensionFit of ``zero_line_step``) made part of every model: a knock on
+    the reference beam is the sensor's, and the track's causes are sought in
+    the record less it."""
+    return replace(ctx, zero_step_mm=_step_column(ctx, step.parameters["step_at"])
+                   * step.parameters["step_mm"])
 
 
 def _damped_design(ctx, th, loads):
@@ -598,6 +647,36 @@ def _resonance_start(ctx, fits):
     return [[f, T] for f in (15.0, 22.0, 30.0, 40.0, 55.0, 75.0, 100.0) for T in (0.01, 0.03)]
 
 
+def _step_start(ctx, fits, n_starts=3):
+    # the least-squares step of the base residual at every split of the
+    # analysis samples (the step's time moves the model only when it crosses
+    # a sample, so it is searched, not optimised); the best splits, apart
+    x = passage_time(ctx)
+    gain = step_scan(ctx.z_mm - fits["eq10"].prediction_mm)
+    apart = max(ctx.n // 50, 1)
+    starts = []
+    for k in np.argsort(-gain, kind="stable"):
+        if all(abs(k - j) > apart for j in starts):
+            starts.append(int(k))
+        if len(starts) == n_starts:
+            break
+    return [[0.5 * (x[k] + x[k + 1])] for k in starts]
+
+
+def step_scan(r):
+    """Sum of squares that a step after each sample explains in the residual ``r``.
+
+    Element k is what the least-squares step between samples k and k + 1
+    (with a free offset) takes out of ``r``: S_k^2 n / (m (n - m)), S_k the
+    sum of the demeaned residual over the m = n - k - 1 samples after k
+    [as r^2]. Length n - 1.
+    """
+    n = r.size
+    tail = np.cumsum((r - r.mean())[::-1])[::-1][1:]
+    m = np.arange(n - 1, 0, -1)
+    return tail ** 2 * n / (m * (n - m))
+
+
 def _no_start(ctx, fits):
     return [[]]
 
@@ -607,6 +686,10 @@ BASE = Model("eq10", (), _no_start, (), _base_design)
 EXTENSIONS = {
     "baseline_drift": Model("baseline_drift", (), _no_start, (), _drift_design,
                             coefficients=("drift_P1_mm", "drift_P2_mm"),
+                            min_explained=MIN_EXPLAINED_UNMATCHED),
+    # the step's time is searched over the splits of the samples (_step_start)
+    "zero_line_step": Model("zero_line_step", ("step_at",), _step_start, ((-np.inf, np.inf),),
+                            _step_design, coefficients=("step_mm",),
                             min_explained=MIN_EXPLAINED_UNMATCHED),
     "speed_change": Model("speed_change", ("acceleration_m_s2",), lambda ctx, fits: [[0.0]],
                           ((-3.0, 3.0),), _base_design, min_explained=MIN_EXPLAINED_UNMATCHED),
@@ -715,6 +798,8 @@ def _evaluate(model, ctx, theta, state_loads, *, fixed_coefficients=None):
     th = dict(zip(BASE_PARAMS + model.params, theta))
     A, E, f = model.design(ctx, th, state_loads)
     f = np.zeros(ctx.n) if f is None else f
+    if ctx.zero_step_mm is not None:
+        f = f + ctx.zero_step_mm
     off = ~ctx.active
     if off.any():        # axles with no samples of their own: known loads, or none
         if ctx.known_loads_kN is not None:
@@ -808,8 +893,19 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
     params = dict(zip(names, map(float, x)))
     params.update(zip(model.coefficients, map(float, coef[1:])))
     params["offset_mm"] = float(coef[0])
-    return ExtensionFit(model.name, params, dict(zip(names, se)), loads, pred,
+    se = dict(zip(names, se))
+    if model.coefficients:
+        se.update(zip(model.coefficients, _coefficient_se(model, ctx, x, loads, r)))
+    return ExtensionFit(model.name, params, se, loads, pred,
                         float(np.sqrt(np.mean(r ** 2))), model.n_params, x, coef)
+
+
+def _coefficient_se(model, ctx, theta, loads, r):
+    """Standard errors of the extra linear coefficients at the fitted shape ``theta``
+    (the loads and coefficients as a linear least-squares fit, :func:`parameter_covariance`)."""
+    A, E, _ = model.design(ctx, dict(zip(BASE_PARAMS + model.params, theta)), loads)
+    X = np.hstack([A[:, ctx.active], E])
+    return np.sqrt(np.maximum(np.diag(parameter_covariance(X, r)), 0.0))[-len(model.coefficients):]
 
 
 def parameter_covariance(jac, r):
@@ -857,6 +953,26 @@ def quiet_samples(t, z, rel, *, clearance_m=8.0):
     tail = ok & (rel[:, -1] < -clearance_m)
     parts = [np.flatnonzero(lead)] + ([np.flatnonzero(tail)] if lead.sum() < 200 else [])
     return [(t[i], z[i] - np.polyval(np.polyfit(t[i], z[i], 1), t[i])) for i in parts if i.size >= 200]
+
+
+def zero_line_change(z, rel, *, clearance_m=8.0, min_samples=200):
+    """The zero line after the train minus the one before: (change, standard error) [as z].
+
+    The means of the samples before the first axle comes within
+    ``clearance_m`` and after the last has left it; the standard error is
+    that of the two means under the samples' own lag-1 correlation. NaN
+    where either side has fewer than ``min_samples``.
+    """
+    ok = np.isfinite(z)
+    sides = [z[ok & (rel[:, 0] > clearance_m)], z[ok & (rel[:, -1] < -clearance_m)]]
+    if min(s.size for s in sides) < min_samples:
+        return float("nan"), float("nan")
+    var = []
+    for s in sides:
+        d = s - s.mean()
+        rho = float(d[1:] @ d[:-1] / max(d @ d, 1e-300))
+        var.append(np.var(s) / (s.size * effective_fraction(rho)))
+    return float(sides[1].mean() - sides[0].mean()), float(np.sqrt(sum(var)))
 
 
 def noise_model(quiet, *, lag=1, fallback_m=0.0):
@@ -943,6 +1059,8 @@ class Finding:
     #: track_grid_resonance only: :func:`steady_line` at the ringing's frequency
     #: (``frequency_hz``, ``amplitude_mm``, ``se_mm``); None otherwise
     steady_line: dict = None
+    #: zero_line_step only: :func:`zero_line_change` (``change_mm``, ``se_mm``); None otherwise
+    zero_line_change: dict = None
 
     @property
     def explained_mm(self):
@@ -959,6 +1077,9 @@ class Finding:
                 "load_scaling_delta_bic": finite_or_none(self.load_scaling_delta_bic),
                 "steady_line_before_train": (None if self.steady_line is None else
                                              {k: finite_or_none(v) for k, v in self.steady_line.items()}),
+                "zero_line_change_across_train": (None if self.zero_line_change is None else
+                                                   {k: finite_or_none(v)
+                                                    for k, v in self.zero_line_change.items()}),
                 "notes": list(self.notes),
                 "seconds": self.seconds}
 
@@ -1002,18 +1123,32 @@ def is_steady(finding, noise_mm):
                 > beyond_steady_line_mm(finding))
 
 
+def step_confirmed(finding):
+    """The zero line after the train differs from the one before, by two
+    standard errors, and by the finding's step, within ``STEP_CONFIRMATION``
+    of it and two standard errors (:func:`zero_line_change`); False where the
+    record does not show both sides (a voided rail still ringing after the
+    train leaves its zero line uncertain by tens of micrometres)."""
+    change = finding.zero_line_change or {}
+    step = finding.parameters["step_mm"]
+    d, se = change.get("change_mm", np.nan), change.get("se_mm", np.nan)
+    return bool(abs(d) > 2 * se and abs(d - step) <= STEP_CONFIRMATION * abs(step) + 2 * se)
+
+
 def is_candidate(finding, noise_mm):
     """The finding lowers the BIC by ``MIN_DELTA_BIC``, explains at least
     its model's ``min_explained`` noise levels of RMS, its model's defining
     parameter (``Model.defining``) is two standard errors from zero and, if
     a deflection [mm], beyond the noise; a ringing's explained RMS is
     counted beyond the steady line the record shows before the train
-    (:func:`beyond_steady_line_mm`)."""
+    (:func:`beyond_steady_line_mm`); a step of the zero line shows across
+    the train (:func:`step_confirmed`)."""
     name = EXTENSIONS[finding.cause].defining
     floor = 0.0 if name is None else max(2 * finding.se[name], noise_mm if name.endswith("_mm") else 0.0)
     return (finding.delta_bic <= -MIN_DELTA_BIC
             and beyond_steady_line_mm(finding) >= explained_threshold_mm(finding.cause, noise_mm)
-            and (name is None or abs(finding.parameters[name]) > floor))
+            and (name is None or abs(finding.parameters[name]) > floor)
+            and (finding.cause != "zero_line_step" or step_confirmed(finding)))
 
 
 def at_sleeper_passing(ringing, discrete):
@@ -1072,12 +1207,16 @@ def verdict(findings, noise_mm):
     one signal: the modulation's scaling with the wheel loads names the cause
     when it is clear (:func:`load_scaling_delta_bic` beyond ``MIN_DELTA_BIC``
     either way); else the ringing is named ``discrete_supports`` unless it
-    beats that finding clearly (:func:`beats_clearly`).
+    beats that finding clearly (:func:`beats_clearly`). A step of the zero
+    line is the sensor's: the other findings are measured against the record
+    less it (:func:`corrected_for_step`), and it is the verdict only where
+    none of them qualifies.
     """
     ok = {f.cause: f for f in findings if is_candidate(f, noise_mm)
           and not f.holdout_rms_after_mm > f.holdout_rms_before_mm}
+    sensor = ok.pop("zero_line_step", None)
     if not ok:
-        return "none"
+        return "none" if sensor is None else "zero_line_step"
     best = max(ok.values(), key=lambda f: f.explained_mm)
     name = best.cause
     # a model that contains a qualifying one must beat it, not only match it
@@ -1114,6 +1253,9 @@ class Diagnosis:
     fits: dict = field(repr=False, default_factory=dict)
     residuals: dict = field(repr=False, default_factory=dict)
     seconds: float = 0.0
+    #: the base fit to the record as read, where a step of its zero line was
+    #: found and ``base`` includes it (:func:`corrected_for_step`); else None
+    base_as_read: ExtensionFit = field(repr=False, default=None)
 
     def finding(self, cause):
         return next(f for f in self.findings if f.cause == cause)
@@ -1123,7 +1265,9 @@ class Diagnosis:
                 "base_model": "eq10",
                 "base": {"description": "Eq. (10): one L, constant offset (z_void), wheel loads at most "
                                         f"{MAX_LOAD_TO_NOMINAL:g} x nominal, constant "
-                                        f"speed, samples within {ANALYSIS_MARGIN_M:g} m of an axle",
+                                        f"speed, samples within {ANALYSIS_MARGIN_M:g} m of an axle"
+                                        + ("; with the zero line's step (finding zero_line_step)"
+                                           if self.base_as_read is not None else ""),
                          "parameters": self.base.parameters, "rms_mm": self.base.rms_mm},
                 "noise_mm": self.noise_mm, "noise_lag1_correlation": self.context.noise_rho,
                 "verdict": self.verdict,
@@ -1155,23 +1299,28 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
     Diagnosis
     """
     t_start = time.perf_counter()
-    ctx = context_from_fit(fit, channel=channel)
-    base = fit_model(BASE, ctx)
-    r_base = ctx.z_mm - base.prediction_mm
-    nan = float("nan")
-    found, fits = {}, {"eq10": base}
+    ctx = read = context_from_fit(fit, channel=channel)
+    base = as_read = fit_model(BASE, ctx)
+    found, fits = {}, {}
+    if "zero_line_step" in causes:
+        t0 = time.perf_counter()
+        ext = fits["zero_line_step"] = fit_model(EXTENSIONS["zero_line_step"], ctx,
+                                                 base_theta=base.theta[:3], fits={"eq10": base})
+        found["zero_line_step"] = step_finding(ctx, base, ext, time.perf_counter() - t0)
+        if progress:
+            progress(f"zero_line_step: rms {ext.rms_mm:.4f} mm, dBIC "
+                     f"{found['zero_line_step'].delta_bic:+.1f} ({time.perf_counter() - t0:.1f} s)")
+        if is_candidate(found["zero_line_step"], ctx.noise_mm):
+            ctx = corrected_for_step(ctx, ext)
+            base = fit_model(BASE, ctx)
+    fits["eq10"] = base
 
     def record(cause, ext, seconds):
-        model = EXTENSIONS[cause]
-        r = ctx.z_mm - ext.prediction_mm
         fits[cause] = ext
-        reported, notes = _reported(ctx, model, ext)
-        found[cause] = Finding(cause, reported, _reported_se(model, ext), base.rms_mm,
-                               ext.rms_mm, delta_bic(r_base, r, model.n_params, ctx.noise_rho),
-                               nan, nan, model.n_params, seconds, notes=notes)
+        found[cause] = new_finding(ctx, base, cause, ext, seconds)
 
     # nested models after the ones they contain (their starts build on them)
-    for cause in sorted(causes, key=lambda c: len(EXTENSIONS[c].nests)):
+    for cause in sorted([c for c in causes if c != "zero_line_step"], key=lambda c: len(EXTENSIONS[c].nests)):
         t0 = time.perf_counter()
         record(cause, fit_model(EXTENSIONS[cause], ctx, base_theta=base.theta[:3], fits=fits),
                time.perf_counter() - t0)
@@ -1208,12 +1357,48 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
         for i in candidates:
             f = findings[i]
             t0 = time.perf_counter()
-            ho = holdout_rms(EXTENSIONS[f.cause], ctx, fits[f.cause])
-            findings[i] = replace(f, holdout_rms_before_mm=ho_base, holdout_rms_after_mm=ho,
+            if f.cause == "zero_line_step":      # the step against the record as read
+                before = holdout_rms(BASE, read, as_read)
+                ho = holdout_rms(EXTENSIONS[f.cause], read, fits[f.cause])
+            else:
+                before, ho = ho_base, holdout_rms(EXTENSIONS[f.cause], ctx, fits[f.cause])
+            findings[i] = replace(f, holdout_rms_before_mm=before, holdout_rms_after_mm=ho,
                                   seconds=f.seconds + time.perf_counter() - t0)
     return Diagnosis(fit.record, fit.channel_fit(channel).name, base, tuple(findings),
                      verdict(findings, ctx.noise_mm), ctx.noise_mm, ctx, fits,
-                     residual_analysis(ctx, base), time.perf_counter() - t_start)
+                     residual_analysis(ctx, base), time.perf_counter() - t_start,
+                     base_as_read=None if base is as_read else as_read)
+
+
+def new_finding(ctx, base, cause, ext, seconds):
+    """The Finding of extension fit ``ext`` of ``cause`` against the base fit ``base``."""
+    model = EXTENSIONS[cause]
+    reported, notes = _reported(ctx, model, ext)
+    nan = float("nan")
+    return Finding(cause, reported, _reported_se(ctx, model, ext), base.rms_mm, ext.rms_mm,
+                   delta_bic(ctx.z_mm - base.prediction_mm, ctx.z_mm - ext.prediction_mm,
+                             model.n_params, ctx.noise_rho),
+                   nan, nan, model.n_params, seconds, notes=notes)
+
+
+def step_finding(ctx, base, ext, seconds):
+    """The Finding of the zero line's step ``ext``, with the change of the
+    zero line across the train (:func:`zero_line_change`) that must confirm it."""
+    change, se = ctx.zero_change_mm
+    f = replace(new_finding(ctx, base, "zero_line_step", ext, seconds),
+                zero_line_change={"change_mm": change, "se_mm": se})
+    step_um = f.parameters["step_mm"] * 1e3
+    if step_confirmed(f):
+        note = (f"the zero line jumps by {step_um:+.1f} um at {f.parameters['step_time_s']:.4f} s and by "
+                f"{change * 1e3:+.1f} +- {se * 1e3:.1f} um across the train: the sensor's (a knock on "
+                "the reference beam, the tip slipping on the rail foot); the other extensions are "
+                "fitted to the record less this step")
+    elif np.isfinite(change):
+        note = (f"the zero line moves by {change * 1e3:+.1f} +- {se * 1e3:.1f} um across the train, "
+                f"not by the step's {step_um:+.1f} um: no step of the sensor")
+    else:
+        note = "the record has too few samples before or after the train to show a step of its zero line"
+    return replace(f, notes=f.notes + (note,))
 
 
 def _compare_nested(ctx, outer, inner, fits, found, record):
@@ -1258,15 +1443,23 @@ def _reported(ctx, model, ext):
             notes = ("the wheels never close the gap in the fitted model: the depth is not identified, "
                      "only that it exceeds the deepest static deflection at the sensor, "
                      "z_void_lower_bound_mm",)
+    if model.name == "zero_line_step":
+        out["step_time_s"] = passage_time_s(ctx, out.pop("step_at"))
     out["L_m"], out["speed_m_s"] = ext.parameters["L_m"], ext.parameters["speed_m_s"]
     return out, notes
 
 
-def _reported_se(model, ext):
-    """The finding's standard errors; a ringing's frequency's include its spectral half-width."""
-    out = {k: ext.se[k] for k in model.params}
+def _reported_se(ctx, model, ext):
+    """The finding's standard errors; a ringing's frequency's include its spectral
+    half-width, a step's time is uncertain over the gap between the samples about it."""
+    out = {k: ext.se[k] for k in model.params + model.coefficients}
     if "depth_mm" in out:
         out["z_void_mm"] = out.pop("depth_mm")
+    if "step_at" in out:
+        del out["step_at"]
+        t = np.sort(ctx.t_s)
+        k = np.clip(np.searchsorted(t, passage_time_s(ctx, ext.parameters["step_at"])), 1, t.size - 1)
+        out["step_time_s"] = float((t[k] - t[k - 1]) / np.sqrt(12.0))
     if "frequency_hz" in out:
         out["frequency_hz"] = float(np.hypot(out["frequency_hz"],
                                              spectral_half_width_hz(ext.parameters["decay_s"])))

@@ -14,6 +14,7 @@ SIGNATURE = {
     "sensor_base_motion": "wide shallow basin under the train",
     "speed_change": "axle times drift from constant speed",
     "baseline_drift": "slow trend of the zero line",
+    "zero_line_step": "the zero line jumps",
 }
 
 
@@ -37,15 +38,19 @@ def plot_diagnosis(d, path=None, *, cause=None):
     if cause is None:
         cause = d.verdict if d.verdict != "none" else min(d.findings, key=lambda f: f.delta_bic).cause
     ext, f = d.fits[cause], d.finding(cause)
+    # a step of the zero line is shown against the base as fitted to the record as read
+    base = d.base_as_read if cause == "zero_line_step" and d.base_as_read is not None else d.base
     t = ctx.t_s
-    before = ctx.z_mm - d.base.prediction_mm
+    before = ctx.z_mm - base.prediction_mm
     after = ctx.z_mm - ext.prediction_mm
     gaps = np.r_[np.diff(t) > 3.0 / ctx.sampling_rate_hz * 10, False]
     line = lambda y: np.where(gaps, np.nan, y)      # no lines across the gaps between bogies
     fig, (ax, axr, axs) = plt.subplots(3, 1, figsize=(11, 8.5),
                                        gridspec_kw={"height_ratios": [2.2, 1.6, 1.3]})
     ax.plot(t, line(ctx.z_mm), color="0.55", lw=0.8, label="measured")
-    ax.plot(t, line(d.base.prediction_mm), color="C3", lw=1.0, label="Eq. (10), constant speed")
+    ax.plot(t, line(base.prediction_mm), color="C3", lw=1.0,
+            label="Eq. (10), constant speed" + (" + zero-line step" if base is not d.base_as_read
+                                                 and d.base_as_read is not None else ""))
     ax.plot(t, line(ext.prediction_mm), color="C2", lw=1.0, label=f"extended: {cause}")
     ax.invert_yaxis()
     ax.set_ylabel("deflection [mm] (down +)")
@@ -56,6 +61,8 @@ def plot_diagnosis(d, path=None, *, cause=None):
     worst = np.argsort(-np.abs(before - after))[:1]
     axr.annotate(SIGNATURE[cause], (t[worst[0]], before[worst[0]]), fontsize=8, color="C3",
                  xytext=(10, 10), textcoords="offset points", arrowprops={"arrowstyle": "->"})
+    if cause == "zero_line_step":
+        axr.axvline(f.parameters["step_time_s"], color="C0", lw=0.8, ls="--")
     for k in (-2, 2):
         axr.axhline(k * d.noise_mm, color="0.6", lw=0.5, ls=":")
     axr.set_ylabel("residual [mm]")

@@ -40,6 +40,7 @@ MAIN_PARAMETER = {
     "baseline_drift": ("drift_P1_mm", "drift_across_passage_mm", 2.0),
     "discrete_supports": ("spacing_m", "spacing_m", 1.0),
     "track_grid_resonance": ("frequency_hz", "frequency_hz", 1.0),
+    "zero_line_step": ("step_mm", "step_mm", 1.0),
 }
 
 

@@ -40,6 +40,10 @@ reveals) unless the hidden cause is ``foundation_damping``. The causes:
 ``baseline_drift``
     a sinusoid of 4-20 s period that changes the zero line by 10-60 um
     across the passage.
+``zero_line_step``
+    the zero line jumps by 10-60 um (either way) at a random time between
+    the first and the last axle's passing: a knock on the reference beam,
+    the LVDT's tip slipping on the rail foot.
 
 Not every draw is detectable: where the effect's RMS over the record,
 sqrt(rms_base^2 - noise^2) after the Eq. (10) fit, is a fraction of the
@@ -76,7 +80,7 @@ from .trains import Train, catalogue, load_train
 #: Causes the generator can hide ("clean" hides none).
 HIDDEN = ("clean", "foundation_damping", "void_zone", "nonlinear_foundation",
           "sensor_base_motion", "speed_change", "baseline_drift", "discrete_supports",
-          "track_grid_resonance")
+          "track_grid_resonance", "zero_line_step")
 SAMPLING_RATE_HZ = 2400.0
 #: Unsprung mass per wheel of the simulated vehicles [kg] (Table 1 of seeds/000).
 UNSPRUNG_MASS_KG = TRACK_PARAMETERS["paper-table1"]["unsprung_mass"]
@@ -182,6 +186,11 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05):
         z = z + drift - drift[0]
         truth.update(drift_period_s=period,
                      drift_across_passage_mm=float(np.diff(np.interp(passes, t, drift))[0]) * 1e3)
+    elif cause == "zero_line_step":
+        at = rng.uniform(*sim.axle_time_s[[0, -1], 0])
+        step = rng.choice([-1.0, 1.0]) * rng.uniform(10e-6, 60e-6)
+        z = z + np.where(t >= at, step, 0.0)
+        truth.update(step_mm=step * 1e3, step_time_s=float(at))
     level = NOISE_LEVELS[noise] if isinstance(noise, str) else noise
     z = with_lvdt_noise(z, SAMPLING_RATE_HZ, rng=rng, **level)
     record = sim.to_record(metadata={"generator": f"trackid.hidden ({cause})", "seed": seed})
