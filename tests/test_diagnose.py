@@ -302,9 +302,10 @@ def test_a_step_of_the_zero_line_is_found_where_it_happened():
 def test_a_step_is_named_only_where_the_zero_line_moves_across_the_train():
     from trackid.diagnose import step_confirmed
 
-    def step(change_mm, se_mm, step_mm=0.02):
+    def step(change_mm, se_mm, step_mm=0.02, over_drift=-50.0):
         return _finding("zero_line_step", -500.0, 0.5, parameters={"step_mm": step_mm},
-                        zero_line_change={"change_mm": change_mm, "se_mm": se_mm})
+                        zero_line_change={"change_mm": change_mm, "se_mm": se_mm},
+                        beats={"baseline_drift": over_drift})
     assert step_confirmed(step(0.021, 0.0005))
     assert verdict([step(0.021, 0.0005)], 0.01) == "zero_line_step"
     # over a void the step fits the offset while the loads are near; the zero line does not move,
@@ -312,8 +313,9 @@ def test_a_step_is_named_only_where_the_zero_line_moves_across_the_train():
     assert not step_confirmed(step(0.0002, 0.0005))
     assert not step_confirmed(step(-0.003, 0.08, step_mm=0.25))
     assert verdict([step(0.0002, 0.0005)], 0.01) == "none"
-    # a drift keeps moving the zero line before and after the passage
+    # a drift keeps moving the zero line before and after the passage, and fits better than a step
     assert not step_confirmed(step(0.045, 0.0005))
+    assert not step_confirmed(step(0.021, 0.0005, over_drift=-5.0))
     assert not step_confirmed(step(float("nan"), float("nan")))
 
 

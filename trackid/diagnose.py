@@ -1124,15 +1124,19 @@ def is_steady(finding, noise_mm):
 
 
 def step_confirmed(finding):
-    """The zero line after the train differs from the one before, by two
-    standard errors, and by the finding's step, within ``STEP_CONFIRMATION``
-    of it and two standard errors (:func:`zero_line_change`); False where the
-    record does not show both sides (a voided rail still ringing after the
-    train leaves its zero line uncertain by tens of micrometres)."""
+    """The step fits the record better than a smooth drift of the zero line
+    (BIC lower by ``MIN_DELTA_BIC``, ``Finding.beats``; not asked where the
+    drift was not fitted), and the zero line after the train differs from
+    the one before, by two standard errors, and by the finding's step,
+    within ``STEP_CONFIRMATION`` of it and two standard errors
+    (:func:`zero_line_change`); False where the record does not show both
+    sides (a voided rail still ringing after the train leaves its zero line
+    uncertain by tens of micrometres)."""
     change = finding.zero_line_change or {}
     step = finding.parameters["step_mm"]
     d, se = change.get("change_mm", np.nan), change.get("se_mm", np.nan)
-    return bool(abs(d) > 2 * se and abs(d - step) <= STEP_CONFIRMATION * abs(step) + 2 * se)
+    return bool(finding.beats.get("baseline_drift", -np.inf) <= -MIN_DELTA_BIC
+                and abs(d) > 2 * se and abs(d - step) <= STEP_CONFIRMATION * abs(step) + 2 * se)
 
 
 def is_candidate(finding, noise_mm):
@@ -1306,7 +1310,9 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
         t0 = time.perf_counter()
         ext = fits["zero_line_step"] = fit_model(EXTENSIONS["zero_line_step"], ctx,
                                                  base_theta=base.theta[:3], fits={"eq10": base})
-        found["zero_line_step"] = step_finding(ctx, base, ext, time.perf_counter() - t0)
+        drift = (fit_model(EXTENSIONS["baseline_drift"], ctx, base_theta=base.theta[:3])
+                 if "baseline_drift" in causes else None)
+        found["zero_line_step"] = step_finding(ctx, base, ext, drift, time.perf_counter() - t0)
         if progress:
             progress(f"zero_line_step: rms {ext.rms_mm:.4f} mm, dBIC "
                      f"{found['zero_line_step'].delta_bic:+.1f} ({time.perf_counter() - t0:.1f} s)")
@@ -1381,14 +1387,20 @@ def new_finding(ctx, base, cause, ext, seconds):
                    nan, nan, model.n_params, seconds, notes=notes)
 
 
-def step_finding(ctx, base, ext, seconds):
-    """The Finding of the zero line's step ``ext``, with the change of the
-    zero line across the train (:func:`zero_line_change`) that must confirm it."""
+def step_finding(ctx, base, ext, drift, seconds):
+    """The Finding of the zero line's step ``ext``, with what must confirm it:
+    the change of the zero line across the train (:func:`zero_line_change`)
+    and its BIC against the drift's fit ``drift`` (None: not compared)."""
     change, se = ctx.zero_change_mm
+    beats = {} if drift is None else {"baseline_drift": delta_bic(
+        ctx.z_mm - drift.prediction_mm, ctx.z_mm - ext.prediction_mm, 0, ctx.noise_rho)}
     f = replace(new_finding(ctx, base, "zero_line_step", ext, seconds),
-                zero_line_change={"change_mm": change, "se_mm": se})
+                zero_line_change={"change_mm": change, "se_mm": se}, beats=beats)
     step_um = f.parameters["step_mm"] * 1e3
-    if step_confirmed(f):
+    if not beats.get("baseline_drift", -np.inf) <= -MIN_DELTA_BIC:
+        note = (f"a smooth drift of the zero line fits as well as a step of {step_um:+.1f} um "
+                f"(dBIC {beats['baseline_drift']:+.1f} for the step): no step of the sensor")
+    elif step_confirmed(f):
         note = (f"the zero line jumps by {step_um:+.1f} um at {f.parameters['step_time_s']:.4f} s and by "
                 f"{change * 1e3:+.1f} +- {se * 1e3:.1f} um across the train: the sensor's (a knock on "
                 "the reference beam, the tip slipping on the rail foot); the other extensions are "
