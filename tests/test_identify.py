@@ -170,3 +170,16 @@ def test_a_solver_that_steps_into_nan_reports_the_start_unconverged():
     assert np.isfinite(fit.summary.L_m) and all(np.isfinite(a.wheel_load_N) for a in fit.axles)
     if not fit.converged:
         assert any("did not converge" in w for w in fit.warnings)
+
+
+def test_a_zero_line_that_moves_across_the_train_is_warned_about():
+    # a knock on the reference beam while the train passes: the fit subtracts
+    # one zero line, so the axles after the jump sit on a shifted one
+    from trackid.hidden import hidden_cause_record
+
+    record, train, truth = hidden_cause_record("zero_line_step", seed=2)
+    [w] = [w for w in fit_record(record, train).warnings if "zero line after the train" in w]
+    change, se = (float(v) for v in w.split("by ")[1].split(" mm")[0].split(" +- "))
+    assert abs(change - truth["step_mm"]) < max(3 * se, 0.001)
+    clean, train, _ = hidden_cause_record("clean", seed=2)
+    assert not any("zero line after the train" in w for w in fit_record(clean, train).warnings)

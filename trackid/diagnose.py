@@ -81,7 +81,7 @@ from . import elastic
 from .dynamics import steady_state_deflection
 from .params import TRACK_PARAMETERS
 from .identify import MAX_LOAD_TO_NOMINAL
-from .passage import noise_level
+from .passage import effective_fraction, noise_level, zero_line_change
 from .record import finite_or_none
 
 #: Samples within this distance of an axle enter the diagnosis [m].
@@ -928,12 +928,6 @@ def parameter_covariance(jac, r):
     return np.linalg.pinv(jac.T @ jac) * s2 / effective_fraction(rho)
 
 
-def effective_fraction(rho):
-    """n_eff / n = (1 - rho) / (1 + rho) for AR(1) noise of lag-1 correlation rho."""
-    rho = float(np.clip(rho, 0.0, 0.99))
-    return (1 - rho) / (1 + rho)
-
-
 def quiet_samples(t, z, rel, *, clearance_m=8.0):
     """The samples that carry only the sensor's noise, each part with its straight line removed.
 
@@ -953,26 +947,6 @@ def quiet_samples(t, z, rel, *, clearance_m=8.0):
     tail = ok & (rel[:, -1] < -clearance_m)
     parts = [np.flatnonzero(lead)] + ([np.flatnonzero(tail)] if lead.sum() < 200 else [])
     return [(t[i], z[i] - np.polyval(np.polyfit(t[i], z[i], 1), t[i])) for i in parts if i.size >= 200]
-
-
-def zero_line_change(z, rel, *, clearance_m=8.0, min_samples=200):
-    """The zero line after the train minus the one before: (change, standard error) [as z].
-
-    The means of the samples before the first axle comes within
-    ``clearance_m`` and after the last has left it; the standard error is
-    that of the two means under the samples' own lag-1 correlation. NaN
-    where either side has fewer than ``min_samples``.
-    """
-    ok = np.isfinite(z)
-    sides = [z[ok & (rel[:, 0] > clearance_m)], z[ok & (rel[:, -1] < -clearance_m)]]
-    if min(s.size for s in sides) < min_samples:
-        return float("nan"), float("nan")
-    var = []
-    for s in sides:
-        d = s - s.mean()
-        rho = float(d[1:] @ d[:-1] / max(d @ d, 1e-300))
-        var.append(np.var(s) / (s.size * effective_fraction(rho)))
-    return float(sides[1].mean() - sides[0].mean()), float(np.sqrt(sum(var)))
 
 
 def noise_model(quiet, *, lag=1, fallback_m=0.0):

@@ -28,7 +28,7 @@ import numpy as np
 from . import elastic
 from .params import EI_UIC60
 from .passage import (SPIKE_NOISE_LEVELS, WINDOW_DEFAULT, check_downward_positive, find_passage,
-                      group_axles, isolated_spikes, window_assignment)
+                      group_axles, isolated_spikes, window_assignment, zero_line_change)
 from .record import RecordError, finite_or_none
 
 #: Axles each side of a window's own axle whose elastic line enters its model.
@@ -1114,6 +1114,9 @@ def _result(record, names, x, train, passage, groups, n_g, grouping, sol, whole,
                                       channels[c][1]))
         prefix = "" if len(names) == 1 else f"channel {name}: "
         warnings += [prefix + w for w in model_adequacy_warnings(summary, noise[name])]
+        rel = passage.relative_positions(record.time, x[name])
+        warnings += [prefix + w for w in zero_line_warnings(
+            np.where(channels[c][1], measured, np.nan), rel, noise[name])]
     warnings += identifiability_warnings(per_channel, axles, corr, sol)
     warnings += load_plausibility_warnings(axles, train, len(names))
     head = per_channel[0]
@@ -1181,6 +1184,38 @@ def load_plausibility_warnings(axles, train, n_channels):
               "every channel may be over the void: add a reference-zone channel")
     return [f"wheel loads {ratio:.1f} times the catalogue's nominal loads (median): not a train's "
             f"loads but the static line trading loads against a void or soft zone; {remedy}"]
+
+
+#: The zero line may move this many noise levels (and three standard errors)
+#: across the train before the fit says so.
+MAX_ZERO_LINE_CHANGE_TO_NOISE = 1.0
+
+
+def zero_line_warnings(z, rel, noise_m):
+    """Say when the zero line after the train differs from the one before.
+
+    One zero line is subtracted from the whole record (:func:`zero_line`);
+    where the sensor drifted or stepped while the train passed (a knock on
+    the reference beam), the axles passing after the change are fitted on a
+    shifted zero line, which Eq. (10)'s offset per vehicle takes out only
+    between vehicles.
+
+    Parameters
+    ----------
+    z : numpy.ndarray
+        The channel's deflection, NaN where unusable [m].
+    rel : numpy.ndarray
+        Sensor minus axle position (n, n_axles) [m].
+    noise_m : float
+        The channel's noise level [m].
+    """
+    change, se = zero_line_change(z, rel)
+    if not (abs(change) > 3 * se and abs(change) > MAX_ZERO_LINE_CHANGE_TO_NOISE * noise_m):
+        return []
+    return [f"the zero line after the train differs from the one before by {change * 1e3:+.4f} "
+            f"+- {se * 1e3:.4f} mm ({abs(change) / noise_m:.1f} noise levels): the sensor drifted "
+            "or stepped while the train passed, and the loads of the axles that passed after it "
+            "moved may be off (trackid diagnose tells a step, zero_line_step, from a drift)"]
 
 
 def model_adequacy_warnings(summary, noise_m):

@@ -166,6 +166,32 @@ def noise_level(z):
     return float(1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(2.0))
 
 
+def effective_fraction(rho):
+    """n_eff / n = (1 - rho) / (1 + rho) for AR(1) noise of lag-1 correlation rho."""
+    rho = float(np.clip(rho, 0.0, 0.99))
+    return (1 - rho) / (1 + rho)
+
+
+def zero_line_change(z, rel, *, clearance_m=8.0, min_samples=200):
+    """The zero line after the train minus the one before: (change, standard error) [as z].
+
+    The means of the samples before the first axle comes within
+    ``clearance_m`` and after the last has left it; the standard error is
+    that of the two means under the samples' own lag-1 correlation. NaN
+    where either side has fewer than ``min_samples``.
+    """
+    ok = np.isfinite(z)
+    sides = [z[ok & (rel[:, 0] > clearance_m)], z[ok & (rel[:, -1] < -clearance_m)]]
+    if min(s.size for s in sides) < min_samples:
+        return float("nan"), float("nan")
+    var = []
+    for s in sides:
+        d = s - s.mean()
+        rho = float(d[1:] @ d[:-1] / max(d @ d, 1e-300))
+        var.append(np.var(s) / (s.size * effective_fraction(rho)))
+    return float(sides[1].mean() - sides[0].mean()), float(np.sqrt(sum(var)))
+
+
 #: A sample this many noise levels off the running median of its neighbours is a spike.
 SPIKE_NOISE_LEVELS = 8.0
 
