@@ -299,13 +299,33 @@ def test_a_step_of_the_zero_line_is_found_where_it_happened():
     assert change["change_mm"] == pytest.approx(truth["step_mm"], abs=max(3 * change["se_mm"], 0.001))
 
 
+@pytest.mark.parametrize("cause, seed", [("clean", 201), ("foundation_damping", 200)])
+def test_a_knock_on_the_reference_beam_neither_fakes_nor_hides_a_track_cause(cause, seed):
+    # a 20 um jump of the zero line two thirds into the record, between the
+    # second vehicle's bogies: before the step extension both records were
+    # named sensor_base_motion
+    record, train, truth = hidden_cause_record(cause, seed=seed)
+    z = record.channels["deflection"].copy()
+    z[2 * z.size // 3:] += 20e-6
+    d = diagnose(fit_record(replace(record, channels={"deflection": z}), train), holdout=False)
+    step = d.finding("zero_line_step")
+    assert step.parameters["step_mm"] == pytest.approx(0.020, abs=max(3 * step.se["step_mm"], 0.002))
+    assert d.base_as_read is not None and "the sensor's" in step.notes[-1]
+    if cause == "clean":
+        assert d.verdict == "zero_line_step"
+    else:
+        assert d.verdict == cause
+        assert d.finding(cause).parameters["damping_MN_s_per_m2"] == pytest.approx(
+            truth["damping_MN_s_per_m2"], rel=0.15)
+
+
 def test_a_step_is_named_only_where_the_zero_line_moves_across_the_train():
     from trackid.diagnose import step_confirmed
 
-    def step(change_mm, se_mm, step_mm=0.02, over_drift=-50.0):
+    def step(change_mm, se_mm, step_mm=0.02, drift_mm=0.03):
         return _finding("zero_line_step", -500.0, 0.5, parameters={"step_mm": step_mm},
-                        zero_line_change={"change_mm": change_mm, "se_mm": se_mm},
-                        beats={"baseline_drift": over_drift})
+                        zero_line_change={"change_mm": change_mm, "se_mm": se_mm,
+                                          "drift_predicts_mm": drift_mm})
     assert step_confirmed(step(0.021, 0.0005))
     assert verdict([step(0.021, 0.0005)], 0.01) == "zero_line_step"
     # over a void the step fits the offset while the loads are near; the zero line does not move,
@@ -313,9 +333,11 @@ def test_a_step_is_named_only_where_the_zero_line_moves_across_the_train():
     assert not step_confirmed(step(0.0002, 0.0005))
     assert not step_confirmed(step(-0.003, 0.08, step_mm=0.25))
     assert verdict([step(0.0002, 0.0005)], 0.01) == "none"
-    # a drift keeps moving the zero line before and after the passage, and fits better than a step
+    # a drift keeps moving the zero line before and after the passage: where its
+    # fit predicts the change as well as the step, the step is not the sensor's
     assert not step_confirmed(step(0.045, 0.0005))
-    assert not step_confirmed(step(0.021, 0.0005, over_drift=-5.0))
+    assert not step_confirmed(step(0.021, 0.0005, drift_mm=0.0212))
+    assert step_confirmed(step(0.021, 0.0005, drift_mm=float("nan")))
     assert not step_confirmed(step(float("nan"), float("nan")))
 
 

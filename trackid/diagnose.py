@@ -81,7 +81,7 @@ from . import elastic
 from .dynamics import steady_state_deflection
 from .params import TRACK_PARAMETERS
 from .identify import MAX_LOAD_TO_NOMINAL
-from .passage import effective_fraction, noise_level, zero_line_change
+from .passage import effective_fraction, noise_level, zero_line_change, zero_line_sides
 from .record import finite_or_none
 
 #: Samples within this distance of an axle enter the diagnosis [m].
@@ -103,8 +103,9 @@ MIN_EXPLAINED_TO_NOISE = 0.4
 #: The sleepers' modulation absorbs up to 0.24 noise levels of a clean record.
 MIN_EXPLAINED_SLEEPERS = 0.3
 #: Extensions that never lowered a clean record's BIC by ``MIN_DELTA_BIC`` (a
-#: void, the stiffening support, an acceleration, the zero line's drift) name
-#: an effect down to this share.
+#: void, the stiffening support, an acceleration, the zero line's drift and
+#: its step: at best -4 on clean seeds 0-39, 0.15 noise levels) name an
+#: effect down to this share.
 MIN_EXPLAINED_UNMATCHED = 0.2
 #: Half-length of the stiffening support about the sensor that the
 #: nonlinear_foundation extension models [m]: loads farther off hardly bend the
@@ -121,7 +122,10 @@ STEADY_LINE_SE = 4.0
 #: differs from the one before by the fitted step, within this share of it
 #: (and two standard errors): a jump that the quiet samples do not show is
 #: the passage's misfit (over a void, an offset while the loads are near).
-STEP_CONFIRMATION = 0.5
+#: On development records (seeds 0-11 of the step and drift rows, 200-202 of
+#: three rows with a 20 um knock, 5 um) real steps agreed within 11 %; the
+#: step fitted to a drift was 40 % or more short of its change.
+STEP_CONFIRMATION = 0.25
 #: The named causes of DESIGN.md section 4, in its order.
 CAUSES = ("foundation_damping", "void_zone", "discrete_supports", "track_grid_resonance",
           "nonlinear_foundation", "sensor_base_motion", "speed_change", "baseline_drift",
@@ -169,8 +173,10 @@ class Context:
     quiet_t_s, quiet_z_mm : numpy.ndarray
         The record's :func:`quiet_samples` at the full rate: times [s] and
         deflection, each part's straight line removed [mm].
-    zero_change_mm : tuple
-        :func:`zero_line_change` of the record: (change, standard error) [mm].
+    zero_change : dict
+        :func:`zero_line_change` of the record, ``change_mm`` and ``se_mm``
+        [mm], and the mean times of the two sides, ``before_s`` and
+        ``after_s`` [s] (NaN where the record lacks them).
     zero_step_mm : numpy.ndarray, optional
         A step of the zero line found in the record (:func:`corrected_for_step`),
         part of every model's prediction [mm].
@@ -192,7 +198,7 @@ class Context:
     known_loads_kN: np.ndarray = None
     quiet_t_s: np.ndarray = field(default_factory=lambda: np.empty(0))
     quiet_z_mm: np.ndarray = field(default_factory=lambda: np.empty(0))
-    zero_change_mm: tuple = (float("nan"), float("nan"))
+    zero_change: dict = field(default_factory=dict)
     zero_step_mm: np.ndarray = None
 
     @property
@@ -263,7 +269,14 @@ def context_from_fit(fit, *, channel=None, margin_m=ANALYSIS_MARGIN_M,
                    bogie[nearest[rows]] % 2, noise * 1e3, rho, fit.ei, start,
                    (float(times.min()), float(times.max())), fs, nearest[rows], upper,
                    quiet_t_s=quiet_t, quiet_z_mm=quiet_z * 1e3,
-                   zero_change_mm=tuple(1e3 * np.array(zero_line_change(z, rel))))
+                   zero_change=_zero_change(t, z, rel))
+
+
+def _zero_change(t, z, rel):
+    """The record's :func:`zero_line_change` [mm] and the mean times of its sides [s]."""
+    change, se = zero_line_change(z, rel)
+    before, after = (float(np.mean(t[m])) if m.any() else float("nan") for m in zero_line_sides(z, rel))
+    return {"change_mm": change * 1e3, "se_mm": se * 1e3, "before_s": before, "after_s": after}
 
 
 def _bogie_index(offsets_m, max_spacing_m=3.5):
@@ -522,9 +535,24 @@ def passage_time_s(ctx, x):
     return 0.5 * (lo + hi + x * (hi - lo))
 
 
-def _legendre_time(ctx):
-    x = np.clip(passage_time(ctx), -1.5, 1.5)
+def _legendre(x):
+    """Legendre P1, P2 of passage time ``x``, held beyond 1.5 from the passage's middle."""
+    x = np.clip(x, -1.5, 1.5)
     return np.column_stack([x, 1.5 * x * x - 0.5])
+
+
+def _legendre_time(ctx):
+    return _legendre(passage_time(ctx))
+
+
+def drift_change_mm(ctx, drift):
+    """The change of the zero line that the drift fit ``drift`` (an
+    ExtensionFit of ``baseline_drift``) predicts between the mean times of
+    the two sides of the record (``Context.zero_change``) [mm]."""
+    z = ctx.zero_change
+    P = _legendre(passage_time(ctx, np.array([z.get("before_s", np.nan), z.get("after_s", np.nan)])))
+    c = np.array([drift.parameters["drift_P1_mm"], drift.parameters["drift_P2_mm"]])
+    return float(np.diff(P @ c)[0])
 
 
 def _drift_design(ctx, th, loads):
@@ -1033,7 +1061,9 @@ class Finding:
     #: track_grid_resonance only: :func:`steady_line` at the ringing's frequency
     #: (``frequency_hz``, ``amplitude_mm``, ``se_mm``); None otherwise
     steady_line: dict = None
-    #: zero_line_step only: :func:`zero_line_change` (``change_mm``, ``se_mm``); None otherwise
+    #: zero_line_step only: :func:`zero_line_change` (``change_mm``, ``se_mm``) and
+    #: the change the drift's fit predicts (``drift_predicts_mm``, :func:`drift_change_mm`);
+    #: None otherwise
     zero_line_change: dict = None
 
     @property
@@ -1098,19 +1128,21 @@ def is_steady(finding, noise_mm):
 
 
 def step_confirmed(finding):
-    """The step fits the record better than a smooth drift of the zero line
-    (BIC lower by ``MIN_DELTA_BIC``, ``Finding.beats``; not asked where the
-    drift was not fitted), and the zero line after the train differs from
-    the one before, by two standard errors, and by the finding's step,
-    within ``STEP_CONFIRMATION`` of it and two standard errors
-    (:func:`zero_line_change`); False where the record does not show both
+    """The zero line after the train differs from the one before, by two
+    standard errors, and by the finding's step, within ``STEP_CONFIRMATION``
+    of it and two standard errors (:func:`zero_line_change`), and the step
+    predicts that change better than the drift's fit does (where it was
+    fitted, :func:`drift_change_mm`: a drift keeps moving the zero line
+    before and after the passage). The samples far from the train are in
+    neither fit: they test both. False where the record does not show both
     sides (a voided rail still ringing after the train leaves its zero line
     uncertain by tens of micrometres)."""
-    change = finding.zero_line_change or {}
+    z = finding.zero_line_change or {}
     step = finding.parameters["step_mm"]
-    d, se = change.get("change_mm", np.nan), change.get("se_mm", np.nan)
-    return bool(finding.beats.get("baseline_drift", -np.inf) <= -MIN_DELTA_BIC
-                and abs(d) > 2 * se and abs(d - step) <= STEP_CONFIRMATION * abs(step) + 2 * se)
+    d, se = z.get("change_mm", np.nan), z.get("se_mm", np.nan)
+    drift = z.get("drift_predicts_mm", np.nan)
+    return bool(abs(d) > 2 * se and abs(d - step) <= STEP_CONFIRMATION * abs(step) + 2 * se
+                and not abs(d - drift) <= abs(d - step))
 
 
 def is_candidate(finding, noise_mm):
@@ -1364,16 +1396,17 @@ def new_finding(ctx, base, cause, ext, seconds):
 def step_finding(ctx, base, ext, drift, seconds):
     """The Finding of the zero line's step ``ext``, with what must confirm it:
     the change of the zero line across the train (:func:`zero_line_change`)
-    and its BIC against the drift's fit ``drift`` (None: not compared)."""
-    change, se = ctx.zero_change_mm
-    beats = {} if drift is None else {"baseline_drift": delta_bic(
-        ctx.z_mm - drift.prediction_mm, ctx.z_mm - ext.prediction_mm, 0, ctx.noise_rho)}
+    and the change the drift's fit ``drift`` predicts (None: not fitted)."""
+    z = ctx.zero_change
+    change, se = z.get("change_mm", np.nan), z.get("se_mm", np.nan)
+    predicted = np.nan if drift is None else drift_change_mm(ctx, drift)
     f = replace(new_finding(ctx, base, "zero_line_step", ext, seconds),
-                zero_line_change={"change_mm": change, "se_mm": se}, beats=beats)
+                zero_line_change={"change_mm": change, "se_mm": se, "drift_predicts_mm": predicted})
     step_um = f.parameters["step_mm"] * 1e3
-    if not beats.get("baseline_drift", -np.inf) <= -MIN_DELTA_BIC:
-        note = (f"a smooth drift of the zero line fits as well as a step of {step_um:+.1f} um "
-                f"(dBIC {beats['baseline_drift']:+.1f} for the step): no step of the sensor")
+    if abs(change - predicted) <= abs(change - f.parameters["step_mm"]):
+        note = (f"the zero line moves by {change * 1e3:+.1f} +- {se * 1e3:.1f} um across the train, "
+                f"which the drift's fit ({predicted * 1e3:+.1f} um) predicts as well as a step of "
+                f"{step_um:+.1f} um does: no step of the sensor")
     elif step_confirmed(f):
         note = (f"the zero line jumps by {step_um:+.1f} um at {f.parameters['step_time_s']:.4f} s and by "
                 f"{change * 1e3:+.1f} +- {se * 1e3:.1f} um across the train: the sensor's (a knock on "

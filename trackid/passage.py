@@ -172,16 +172,21 @@ def effective_fraction(rho):
     return (1 - rho) / (1 + rho)
 
 
+def zero_line_sides(z, rel, *, clearance_m=8.0):
+    """Masks of the finite samples before the first axle comes within
+    ``clearance_m`` and after the last has left it (the zero line's two sides)."""
+    ok = np.isfinite(z)
+    return ok & (rel[:, 0] > clearance_m), ok & (rel[:, -1] < -clearance_m)
+
+
 def zero_line_change(z, rel, *, clearance_m=8.0, min_samples=200):
     """The zero line after the train minus the one before: (change, standard error) [as z].
 
-    The means of the samples before the first axle comes within
-    ``clearance_m`` and after the last has left it; the standard error is
-    that of the two means under the samples' own lag-1 correlation. NaN
+    The means of the two sides (:func:`zero_line_sides`); the standard error
+    is that of the two means under the samples' own lag-1 correlation. NaN
     where either side has fewer than ``min_samples``.
     """
-    ok = np.isfinite(z)
-    sides = [z[ok & (rel[:, 0] > clearance_m)], z[ok & (rel[:, -1] < -clearance_m)]]
+    sides = [z[m] for m in zero_line_sides(z, rel, clearance_m=clearance_m)]
     if min(s.size for s in sides) < min_samples:
         return float("nan"), float("nan")
     var = []
