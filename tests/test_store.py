@@ -140,3 +140,20 @@ def test_export_writes_every_table_as_csv(tmp_path, fit_doc):
     assert records[1]["stiffness_kN_per_mm"] == ""                  # NULL
     assert float(records[0]["stiffness_kN_per_mm"]) == fit_doc["fit"]["summary"][
         "stiffness_kN_per_mm"]                                      # full precision
+
+
+def test_the_axles_table_says_how_much_was_missing_near_each_axle(tmp_path, fit_doc):
+    db = tmp_path / "r.sqlite"
+    conn = open_store(db)
+    sync_rows(conn, new_survey(conn), [row("a", 2)])
+    store_result(conn, 1, fit_doc)
+    stored = [r[0] for r in conn.execute("SELECT missing_fraction FROM axles ORDER BY axle")]
+    assert stored == [a["missing_fraction"] for a in sorted(fit_doc["fit"]["axles"],
+                                                            key=lambda a: a["index"])]
+    # a store written before the column existed gains it, empty, and keeps its rows
+    conn.execute("ALTER TABLE axles DROP COLUMN missing_fraction")
+    conn.close()
+    conn = open_store(db)
+    rows = conn.execute("SELECT wheel_load_kN, missing_fraction FROM axles").fetchall()
+    assert len(rows) == 12 and all(r[1] is None and r[0] is not None for r in rows)
+    conn.close()

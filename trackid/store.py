@@ -14,7 +14,9 @@ carry):
     stiffness, void depth with standard errors), warnings, the diagnosis
     verdict and the full ``trackid.fit/1`` document.
 ``axles``
-    Wheel load of every axle of every fitted record.
+    Wheel load of every axle of every fitted record, and the fraction of
+    the samples near it that were missing (a gap the fit worked around;
+    empty in stores written before the column was added).
 ``groups``
     L, stiffness and void depth per axle group (vehicle) of every record.
 ``findings``
@@ -125,6 +127,7 @@ CREATE TABLE axles (
     wheel_load_se_kN REAL,
     axle_load_if_symmetric_kN REAL,
     peak_found INTEGER,
+    missing_fraction REAL,
     PRIMARY KEY (record_id, axle)
 );
 CREATE TABLE groups (
@@ -252,6 +255,10 @@ def open_store(path, *, create=True):
                  f"a SQLite database with tables {', '.join(sorted(names))}")
         raise SurveyError(f"{path}: {found}; expected a trackid results store of schema "
                           f"{SCHEMA_VERSION}")
+    # a store written before the axles gained missing_fraction: the column is
+    # added, empty for the rows already there (nothing else changes)
+    if "missing_fraction" not in {r[1] for r in conn.execute("PRAGMA table_info(axles)")}:
+        conn.execute("ALTER TABLE axles ADD COLUMN missing_fraction REAL")
     return conn
 
 
@@ -375,10 +382,11 @@ def store_result(conn, record_id, result):
         if cur.rowcount != 1:
             return False
         conn.executemany(
-            "INSERT INTO axles VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            "INSERT INTO axles VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
             [(record_id, a["index"], a["vehicle"], finite_or_none(a["time_s"]),
               finite_or_none(a["wheel_load_kN"]), finite_or_none(a["wheel_load_se_kN"]),
-              finite_or_none(a["axle_load_if_symmetric_kN"]), int(bool(a["peak_found"])))
+              finite_or_none(a["axle_load_if_symmetric_kN"]), int(bool(a["peak_found"])),
+              finite_or_none(a.get("missing_fraction")))
              for a in fit["axles"]])
         conn.executemany(
             f"INSERT INTO groups VALUES ({', '.join('?' * (6 + len(_GROUP_KEYS)))})",
