@@ -1559,9 +1559,12 @@ def format_diagnosis(d):
     lines = [f"record   {d.record}  [channel {d.channel}]",
              f"base     Eq. (10), one L = {d.base.parameters['L_m']:.3f} m, constant speed "
              f"{d.base.parameters['speed_m_s']:.2f} m/s: rms {d.base.rms_mm:.4f} mm, "
-             f"noise {d.noise_mm:.4f} mm", "",
-             f"{'cause':<22} {'k':>2} {'rms after':>10} {'explained':>10} {'needs':>7} {'dBIC':>10} "
-             f"{'holdout':>16}  parameters"]
+             f"noise {d.noise_mm:.4f} mm"]
+    if d.base_as_read is not None:
+        lines += ["         with the zero line's step (zero_line_step), which the other extensions "
+                  f"keep; without it rms {d.base_as_read.rms_mm:.4f} mm"]
+    lines += ["", f"{'cause':<22} {'k':>2} {'rms after':>10} {'explained':>10} {'needs':>7} "
+                  f"{'dBIC':>10} {'holdout':>16}  parameters"]
     for f in sorted(d.findings, key=lambda f: f.delta_bic):
         par = ", ".join(f"{k}={v:.4g}" for k, v in f.parameters.items() if k != "L_m")
         lines.append(f"{f.cause:<22} {f.n_params:>2} {f.rms_after_mm:>10.4f} {f.explained_mm:>10.4f} "
