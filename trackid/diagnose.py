@@ -675,20 +675,30 @@ def _resonance_start(ctx, fits):
     return [[f, T] for f in (15.0, 22.0, 30.0, 40.0, 55.0, 75.0, 100.0) for T in (0.01, 0.03)]
 
 
-def _step_start(ctx, fits, n_starts=3):
-    # the least-squares step of the base residual at every split of the
-    # analysis samples (the step's time moves the model only when it crosses
-    # a sample, so it is searched, not optimised); the best splits, apart
+def _step_start(ctx, fits, coarse=50):
+    # the step's time moves the model only when it crosses a sample, so it is
+    # searched, not optimised: the full model's cost (loads refitted, which
+    # take up part of a step within a bogie) at every ``coarse``-th split and
+    # at the base residual's best splits (step_scan), then at every split
+    # about the best of those
     x = passage_time(ctx)
+    theta = list(fits["eq10"].theta[:3])
+    cost = lambda k: step_cost(ctx, theta, k)     # noqa: E731
+    every = max(ctx.n // coarse, 1)
     gain = step_scan(ctx.z_mm - fits["eq10"].prediction_mm)
-    apart = max(ctx.n // 50, 1)
-    starts = []
-    for k in np.argsort(-gain, kind="stable"):
-        if all(abs(k - j) > apart for j in starts):
-            starts.append(int(k))
-        if len(starts) == n_starts:
-            break
-    return [[0.5 * (x[k] + x[k + 1])] for k in starts]
+    first = set(range(0, ctx.n - 1, every)) | set(np.argsort(-gain, kind="stable")[:3].tolist())
+    best = min(first, key=cost)
+    k = min(range(max(best - every, 0), min(best + every, ctx.n - 2) + 1), key=cost)
+    return [[0.5 * (x[k] + x[k + 1])]]
+
+
+def step_cost(ctx, theta, k):
+    """Sum of squared residuals [mm^2] of the zero-line step between analysis
+    samples k and k + 1 at the base parameters ``theta``."""
+    x = passage_time(ctx)
+    r = _evaluate(EXTENSIONS["zero_line_step"], ctx, list(theta) + [0.5 * (x[k] + x[k + 1])],
+                  ctx.start["loads_kN"])[0]
+    return float(r @ r)
 
 
 def step_scan(r):
@@ -1476,13 +1486,33 @@ def _reported_se(ctx, model, ext):
         out["z_void_mm"] = out.pop("depth_mm")
     if "step_at" in out:
         del out["step_at"]
-        t = np.sort(ctx.t_s)
-        k = np.clip(np.searchsorted(t, passage_time_s(ctx, ext.parameters["step_at"])), 1, t.size - 1)
-        out["step_time_s"] = float((t[k] - t[k - 1]) / np.sqrt(12.0))
+        out["step_time_s"] = step_time_se(ctx, ext)
     if "frequency_hz" in out:
         out["frequency_hz"] = float(np.hypot(out["frequency_hz"],
                                              spectral_half_width_hz(ext.parameters["decay_s"])))
     return out
+
+
+def step_time_se(ctx, ext, reach=50):
+    """Standard error of the step's time [s] from the profile of its cost.
+
+    The splits of the analysis samples within ``reach`` of the fitted one
+    whose cost (:func:`step_cost`) lies within one residual variance (per
+    effective sample, :func:`parameter_covariance`'s) of the best span about
+    plus and minus one standard error; at least the gap between the two
+    samples about the step over sqrt(12) (it lies anywhere in it).
+    """
+    t = ctx.t_s
+    k0 = int(np.clip(np.searchsorted(t, passage_time_s(ctx, ext.parameters["step_at"])) - 1,
+                     0, t.size - 2))
+    r = ctx.z_mm - ext.prediction_mm
+    rho = float(r[1:] @ r[:-1] / max(r @ r, 1e-300))
+    one_sigma = float(r @ r) / max(r.size - ext.n_params, 1) / effective_fraction(rho)
+    ks = np.arange(max(k0 - reach, 0), min(k0 + reach, t.size - 2) + 1)
+    cost = np.array([step_cost(ctx, ext.theta[:3], k) for k in ks])
+    inside = ks[cost <= cost.min() + one_sigma]
+    split = 0.5 * (t[inside] + t[inside + 1])
+    return float(max(0.5 * np.ptp(split), (t[k0 + 1] - t[k0]) / np.sqrt(12.0)))
 
 
 def spectral_half_width_hz(decay_s):
