@@ -683,7 +683,7 @@ def _step_start(ctx, fits, coarse=50):
     # about the best of those
     x = passage_time(ctx)
     theta = list(fits["eq10"].theta[:3])
-    cost = lambda k: step_cost(ctx, theta, k)     # noqa: E731
+    cost = lambda k: step_cost(ctx, theta, 0.5 * (x[k] + x[k + 1]))     # noqa: E731
     every = max(ctx.n // coarse, 1)
     gain = step_scan(ctx.z_mm - fits["eq10"].prediction_mm)
     first = set(range(0, ctx.n - 1, every)) | set(np.argsort(-gain, kind="stable")[:3].tolist())
@@ -692,11 +692,10 @@ def _step_start(ctx, fits, coarse=50):
     return [[0.5 * (x[k] + x[k + 1])]]
 
 
-def step_cost(ctx, theta, k):
-    """Sum of squared residuals [mm^2] of the zero-line step between analysis
-    samples k and k + 1 at the base parameters ``theta``."""
-    x = passage_time(ctx)
-    r = _evaluate(EXTENSIONS["zero_line_step"], ctx, list(theta) + [0.5 * (x[k] + x[k + 1])],
+def step_cost(ctx, theta, step_at):
+    """Sum of squared residuals [mm^2] of the zero-line step at passage time
+    ``step_at`` (:func:`passage_time`) and the base parameters ``theta``."""
+    r = _evaluate(EXTENSIONS["zero_line_step"], ctx, list(theta) + [step_at],
                   ctx.start["loads_kN"])[0]
     return float(r @ r)
 
@@ -1150,9 +1149,16 @@ def step_confirmed(finding):
     z = finding.zero_line_change or {}
     step = finding.parameters["step_mm"]
     d, se = z.get("change_mm", np.nan), z.get("se_mm", np.nan)
-    drift = z.get("drift_predicts_mm", np.nan)
     return bool(abs(d) > 2 * se and abs(d - step) <= STEP_CONFIRMATION * abs(step) + 2 * se
-                and not abs(d - drift) <= abs(d - step))
+                and not drift_predicts_as_well(finding))
+
+
+def drift_predicts_as_well(finding):
+    """The drift's fit predicts the zero line's change across the train at
+    least as well as the step of ``finding`` does (False where it was not fitted)."""
+    z = finding.zero_line_change or {}
+    d = z.get("change_mm", np.nan)
+    return bool(abs(d - z.get("drift_predicts_mm", np.nan)) <= abs(d - finding.parameters["step_mm"]))
 
 
 def is_candidate(finding, noise_mm):
@@ -1321,19 +1327,22 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
     t_start = time.perf_counter()
     ctx = read = context_from_fit(fit, channel=channel)
     base = as_read = fit_model(BASE, ctx)
-    found, fits = {}, {}
+    found, fits, early = {}, {}, {}
     if "zero_line_step" in causes:
         t0 = time.perf_counter()
         ext = fits["zero_line_step"] = fit_model(EXTENSIONS["zero_line_step"], ctx,
                                                  base_theta=base.theta[:3], fits={"eq10": base})
-        drift = (fit_model(EXTENSIONS["baseline_drift"], ctx, base_theta=base.theta[:3])
-                 if "baseline_drift" in causes else None)
+        drift = None
+        if "baseline_drift" in causes:     # kept for the drift's finding unless the step is fitted out
+            t1 = time.perf_counter()
+            drift = fit_model(EXTENSIONS["baseline_drift"], ctx, base_theta=base.theta[:3])
+            early["baseline_drift"] = (drift, time.perf_counter() - t1)
         found["zero_line_step"] = step_finding(ctx, base, ext, drift, time.perf_counter() - t0)
         if progress:
             progress(f"zero_line_step: rms {ext.rms_mm:.4f} mm, dBIC "
                      f"{found['zero_line_step'].delta_bic:+.1f} ({time.perf_counter() - t0:.1f} s)")
         if is_candidate(found["zero_line_step"], ctx.noise_mm):
-            ctx = corrected_for_step(ctx, ext)
+            ctx, early = corrected_for_step(ctx, ext), {}
             base = fit_model(BASE, ctx)
     fits["eq10"] = base
 
@@ -1342,10 +1351,12 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
         found[cause] = new_finding(ctx, base, cause, ext, seconds)
 
     # nested models after the ones they contain (their starts build on them)
-    for cause in sorted([c for c in causes if c != "zero_line_step"], key=lambda c: len(EXTENSIONS[c].nests)):
+    for cause in sorted([c for c in causes if c != "zero_line_step"],
+                        key=lambda c: len(EXTENSIONS[c].nests)):
         t0 = time.perf_counter()
-        record(cause, fit_model(EXTENSIONS[cause], ctx, base_theta=base.theta[:3], fits=fits),
-               time.perf_counter() - t0)
+        ext, seconds = early.get(cause) or (fit_model(EXTENSIONS[cause], ctx,
+                                                      base_theta=base.theta[:3], fits=fits), None)
+        record(cause, ext, time.perf_counter() - t0 if seconds is None else seconds)
         for inner in EXTENSIONS[cause].nests:
             if inner in found:
                 _compare_nested(ctx, cause, inner, fits, found, record)
@@ -1413,7 +1424,7 @@ def step_finding(ctx, base, ext, drift, seconds):
     f = replace(new_finding(ctx, base, "zero_line_step", ext, seconds),
                 zero_line_change={"change_mm": change, "se_mm": se, "drift_predicts_mm": predicted})
     step_um = f.parameters["step_mm"] * 1e3
-    if abs(change - predicted) <= abs(change - f.parameters["step_mm"]):
+    if drift_predicts_as_well(f):
         note = (f"the zero line moves by {change * 1e3:+.1f} +- {se * 1e3:.1f} um across the train, "
                 f"which the drift's fit ({predicted * 1e3:+.1f} um) predicts as well as a step of "
                 f"{step_um:+.1f} um does: no step of the sensor")
@@ -1480,7 +1491,7 @@ def _reported(ctx, model, ext):
 
 def _reported_se(ctx, model, ext):
     """The finding's standard errors; a ringing's frequency's include its spectral
-    half-width, a step's time is uncertain over the gap between the samples about it."""
+    half-width, a step's time's come from its cost's profile (:func:`step_time_se`)."""
     out = {k: ext.se[k] for k in model.params + model.coefficients}
     if "depth_mm" in out:
         out["z_void_mm"] = out.pop("depth_mm")
@@ -1496,11 +1507,11 @@ def _reported_se(ctx, model, ext):
 def step_time_se(ctx, ext, reach=50):
     """Standard error of the step's time [s] from the profile of its cost.
 
-    The splits of the analysis samples within ``reach`` of the fitted one
-    whose cost (:func:`step_cost`) lies within one residual variance (per
-    effective sample, :func:`parameter_covariance`'s) of the best span about
-    plus and minus one standard error; at least the gap between the two
-    samples about the step over sqrt(12) (it lies anywhere in it).
+    Half the span of the splits (within ``reach`` samples of the fitted one)
+    whose cost (:func:`step_cost`) lies within one residual variance, per
+    effective sample as in :func:`parameter_covariance`, of the least: the
+    interval of plus and minus one standard error. At least the gap between
+    the two samples about the step over sqrt(12), for it lies anywhere in it.
     """
     t = ctx.t_s
     k0 = int(np.clip(np.searchsorted(t, passage_time_s(ctx, ext.parameters["step_at"])) - 1,
@@ -1509,10 +1520,10 @@ def step_time_se(ctx, ext, reach=50):
     rho = float(r[1:] @ r[:-1] / max(r @ r, 1e-300))
     one_sigma = float(r @ r) / max(r.size - ext.n_params, 1) / effective_fraction(rho)
     ks = np.arange(max(k0 - reach, 0), min(k0 + reach, t.size - 2) + 1)
-    cost = np.array([step_cost(ctx, ext.theta[:3], k) for k in ks])
-    inside = ks[cost <= cost.min() + one_sigma]
-    split = 0.5 * (t[inside] + t[inside + 1])
-    return float(max(0.5 * np.ptp(split), (t[k0 + 1] - t[k0]) / np.sqrt(12.0)))
+    split = 0.5 * (t[ks] + t[ks + 1])
+    cost = np.array([step_cost(ctx, ext.theta[:3], x) for x in passage_time(ctx, split)])
+    inside = split[cost <= cost.min() + one_sigma]
+    return float(max(0.5 * np.ptp(inside), (t[k0 + 1] - t[k0]) / np.sqrt(12.0)))
 
 
 def spectral_half_width_hz(decay_s):

@@ -56,7 +56,8 @@ def run_case(cause, seed, noise):
         out.update(verdict="error", error=f"{type(e).__name__}: {e}")
         return out
     f = d.finding(cause) if cause != "clean" else None
-    out.update(verdict=d.verdict, diagnose_s=d.seconds, noise_mm=d.noise_mm, base_rms_mm=(d.base_as_read or d.base).rms_mm,
+    out.update(verdict=d.verdict, diagnose_s=d.seconds, noise_mm=d.noise_mm,
+               base_rms_mm=(d.base_as_read or d.base).rms_mm,
                found=f.parameters if f else {}, found_se=f.se if f else {})
     return out
 
