@@ -94,3 +94,52 @@ def test_static_void_solution_agrees_with_the_finite_difference_beam(depth_mm):
         ours = (cols @ loads * 1e-3 + gap)[0] * 1e-3
         # the grid resolves the void's ends to a node, the point reactions to 5 cm
         assert ours == pytest.approx(fd, abs=0.02 * scale)
+
+
+def dense_symmetric(band):
+    """The symmetric matrix of upper LAPACK band storage ``band`` (kd + 1, n)."""
+    kd, n = band.shape[0] - 1, band.shape[1]
+    m = np.zeros((n, n))
+    for k in range(kd + 1):
+        i = np.arange(n - k)
+        m[i, i + k] = m[i + k, i] = band[kd - k, k:]
+    return m
+
+
+def test_pad_dashpots_step_as_the_exact_solution_of_the_linear_track():
+    """A load set down at t = 0 on a short discrete track with damped pads:
+    the Newmark response is the exact solution of M u'' + C u' + K u = N F
+    (the matrix exponential of the first-order system), the pads' dashpots
+    acting between rail and sleeper. At dt = 1e-5 s the error is 0.17 % of the
+    peak (0.35 % at 2e-5 s: it halves with the step); without the dashpots the
+    rail rings on, 5 % and more away."""
+    from scipy.linalg import expm
+
+    from trackid.dynamics.beam import bspline_weights
+    from trackid.dynamics.integrate import newmark
+    from trackid.dynamics.vehicle import Motion, Wheels
+
+    def discretised(pad_damping):
+        track = DiscreteSupportTrack.from_parameters(P, pad_damping=pad_damping, ballast_damping=0.0)
+        return track.discretise(core_m=(-1.5, 1.5), dx_m=0.2, absorbing_length_m=0.0)
+
+    d = discretised(150e3)
+    n = d.n_dof
+    C = np.diag(d.damping) + dense_symmetric(d.coupling_damping_band)
+    first, w = bspline_weights(np.array([0.0]), x0=d.x_rail[0], dx=d.dx)
+    force = np.zeros(n)
+    force[d.rail_dof[first[0] + np.arange(4)]] = 100e3 * w[0]
+    A = np.zeros((2 * n + 1, 2 * n + 1))            # state (u, u', 1)
+    A[:n, n:2 * n] = np.eye(n)
+    A[n:2 * n, :n] = -dense_symmetric(d.stiffness_band) / d.mass[:, None]
+    A[n:2 * n, n:2 * n] = -C / d.mass[:, None]
+    A[n:2 * n, -1] = force / d.mass
+    times = np.arange(1, 61) * 5e-4
+    sensor = int(np.argmin(np.abs(d.x_rail - 0.3)))
+    exact = np.array([expm(A * t)[d.rail_dof[sensor], -1] for t in times])
+    wheels = Wheels(np.zeros(1), np.array([100e3]), np.zeros(1), Motion(0.0, 0.0))
+    response = {c: newmark(discretised(c), wheels, dt=1e-5, n_steps=3000, output_times=times,
+                           sensor_x_m=[d.x_rail[sensor]]).deflection[:, 0] for c in (0.0, 150e3)}
+    peak = np.abs(exact).max()
+    assert np.abs(response[150e3] - exact).max() < 3e-3 * peak
+    assert np.abs(response[0.0] - exact).max() > 5e-2 * peak

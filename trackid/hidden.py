@@ -287,19 +287,19 @@ def track_grid_frequency_hz(track, *, wheel_mass_kg=UNSPRUNG_MASS_KG, f_min_hz=5
     sensor = d.rail_dof[np.argmin(np.abs(d.x_rail))]
     mass = d.mass.copy()
     mass[sensor] += wheel_mass_kg
-    band = d.stiffness_band
-    kd = band.shape[0] - 1
-    full = np.zeros((2 * kd + 1, band.shape[1]), complex)
-    full[:kd + 1] = band
-    for k in range(1, kd + 1):        # the lower band mirrors the upper one
-        full[kd + k, :-k] = band[kd - k, k:]
-    force = np.zeros(band.shape[1])
+    pads = 0.0 if d.coupling_damping_band is None else d.coupling_damping_band
+    kd = d.stiffness_band.shape[0] - 1
+    force = np.zeros(d.n_dof)
     force[sensor] = 1.0
     freqs = np.arange(f_min_hz, f_max_hz, step_hz)
     amp = []
     for w in 2 * np.pi * freqs:
-        a = full.copy()
-        a[kd] += -w * w * mass + 1j * w * d.damping
+        band = d.stiffness_band + 1j * w * pads
+        band[kd] += -w * w * mass + 1j * w * d.damping
+        a = np.zeros((2 * kd + 1, d.n_dof), complex)
+        a[:kd + 1] = band
+        for k in range(1, kd + 1):        # the lower band mirrors the upper one
+            a[kd + k, :-k] = band[kd - k, k:]
         amp.append(abs(linalg.solve_banded((kd, kd), a, force)[sensor]))
     amp = np.array(amp)
     peaks = np.flatnonzero((amp[1:-1] > amp[:-2]) & (amp[1:-1] >= amp[2:])) + 1

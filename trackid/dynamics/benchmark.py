@@ -37,6 +37,8 @@ def baseline_newmark(track, wheels, *, dt, n_steps):
     n, kd = track.n_dof, 3  # a wheel's 4 x 4 coupling block widens the band to 3
     sym = np.zeros((2 * kd + 1, n))
     band = track.stiffness_band
+    if track.coupling_damping_band is not None:
+        band = band + a1 * track.coupling_damping_band
     for d in range(band.shape[0]):
         sym[kd - d, d:] = sym[kd + d, :n - d] = band[-1 - d, d:]
     sym[kd] += a1 * track.damping + a0 * track.mass
@@ -44,7 +46,8 @@ def baseline_newmark(track, wheels, *, dt, n_steps):
     lo, hi = track.coupling_range_m
     for i in range(1, n_steps + 1):
         t = i * dt
-        rhs = track.mass * (a0 * u + a2 * v + a) + track.damping * (a1 * u + v)
+        rhs = (track.mass * (a0 * u + a2 * v + a) + track.damping * (a1 * u + v)
+               + track.coupling_damping_force(a1 * u + v))
         ab = sym.copy()
         x = wheels.positions(t)
         xd, acc = float(wheels.motion.speed(t)), wheels.motion.acceleration_m_s2

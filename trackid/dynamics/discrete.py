@@ -67,6 +67,10 @@ class DiscreteSupportTrack:
         a [m]; sleepers at ``sleeper_x0_m + j a``.
     pad_stiffness : float
         Rail pad stiffness per rail seat [N/m].
+    pad_damping : float
+        Rail pad dashpot per rail seat [N s/m], between rail and sleeper
+        (seeds/002: 43 and 93 kN s/m for a soft and a stiff pad; seeds/003
+        Table 1: 248 kN s/m).
     sleeper_mass : float
         Sleeper mass per rail seat [kg] (half a sleeper).
     ballast_stiffness, ballast_damping : float
@@ -91,6 +95,7 @@ class DiscreteSupportTrack:
     stiffening_stiffness: float = 0.0
     stiffening_depth_m: float = 0.0
     sleeper_x0_m: float = 0.0
+    pad_damping: float = 0.0
 
     @classmethod
     def from_parameters(cls, params, **kwargs):
@@ -113,7 +118,17 @@ class DiscreteSupportTrack:
 
     def equivalent_one_beam(self):
         """The one-beam track with the smeared supports: rail plus sleeper mass per metre,
-        k = support_modulus, ballast damping per metre (the limit a -> 0)."""
+        k = support_modulus, ballast damping per metre (the limit a -> 0).
+
+        Raises
+        ------
+        ValueError
+            If the pads have dashpots: a dashpot in series with the ballast
+            spring is no viscous foundation of Eq. (2).
+        """
+        if self.pad_damping:
+            raise ValueError(f"a track with pad damping ({self.pad_damping:g} N s/m) has no "
+                             "one-beam equivalent of Eq. (2)")
         a = self.sleeper_spacing
         return OneBeamTrack(self.ei, self.rail_mass_per_length + self.sleeper_mass / a,
                             BilinearFoundation(self.support_modulus, self.ballast_damping / a))
@@ -154,6 +169,11 @@ class DiscreteSupportTrack:
         K[BANDWIDTH, rail_dof[seat]] += kp
         K[BANDWIDTH, sleeper_dof] += kp
         K[BANDWIDTH - 1, sleeper_dof] += -kp                 # rail node just above its sleeper
+        pads = None
+        if self.pad_damping:
+            pads = np.zeros_like(K)
+            pads[BANDWIDTH, rail_dof[seat]] = pads[BANDWIDTH, sleeper_dof] = self.pad_damping
+            pads[BANDWIDTH - 1, sleeper_dof] = -self.pad_damping
         gap = np.zeros(seat.size) if self.sleeper_gap is None else np.asarray(self.sleeper_gap(xs), float)
         if np.any((gap > 0) & ((xs < lo) | (xs > hi))):
             raise ValueError(f"voided sleepers must lie inside the core {core_m} m of the window")
@@ -186,7 +206,8 @@ class DiscreteSupportTrack:
             stiffness_band=K, ground_stiffness=k_ground, ground_damping=c_ground,
             support_dof=support_dof[order], support_stiffness=s_k[order],
             support_damping=s_c[order], support_gap=s_gap[order],
-            reaction_dof=sleeper_dof[nearest], reaction_length=np.full(n, a), core_m=(lo, hi))
+            reaction_dof=sleeper_dof[nearest], reaction_length=np.full(n, a), core_m=(lo, hi),
+            coupling_damping_band=pads)
 
 
 def sleeper_forces_static(track, discrete, *, load_x_m, loads_N):

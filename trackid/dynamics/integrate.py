@@ -84,6 +84,8 @@ class _States:
         self.a0, self.a1, self.a2 = 4 / dt**2, 2 / dt, 4 / dt
         self.base = track.stiffness_band.copy()
         self.base[-1] += self.a1 * track.damping + self.a0 * track.mass
+        if track.coupling_damping_band is not None:
+            self.base += self.a1 * track.coupling_damping_band
         self.cache = {}
         self.factorisations = 0
 
@@ -217,6 +219,7 @@ def newmark(track, wheels, *, dt, n_steps, output_times, sensor_x_m, irregularit
     hertz = wheels.contact
 
     n_sup = tr.support_dof.size
+    pads = tr.coupling_damping_band is not None
     sup_dof, sup_gap = tr.support_dof, tr.support_gap
     closed = np.zeros(n_sup, bool)
     state = states.get(closed)
@@ -244,6 +247,8 @@ def newmark(track, wheels, *, dt, n_steps, output_times, sensor_x_m, irregularit
         for i, t1 in enumerate(times.tolist()):
             b0, b1 = bounds[i], bounds[i + 1]
             S = X[1:]
+            # the pads' dashpots, C_p (a1 u + v): the same in every contact state
+            coupled = tr.coupling_damping_force(a1 * S[0] + S[1]) if pads else None
             if hertz is not None and b1 > b0:
                 ids = kin["wheel"][b0:b1]
                 prev = np.array([wheel_state.get(j) or _entering(j, t1 - dt, wheels, irregularity)
@@ -252,6 +257,8 @@ def newmark(track, wheels, *, dt, n_steps, output_times, sensor_x_m, irregularit
             while True:
                 iterations += 1
                 rhs = ones @ (state.coef * S)
+                if pads:
+                    rhs += coupled
                 if state.f_gap is not None:
                     rhs += state.f_gap
                 y = dpbtrs(state.factor, rhs)[0]

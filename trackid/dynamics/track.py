@@ -11,6 +11,7 @@ are loaded and unloaded smoothly (see ``DiscreteTrack.load_factor``).
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import blas
 
 from . import beam
 from .foundation import BilinearFoundation, absorbing_damping
@@ -27,7 +28,8 @@ class DiscreteTrack:
 
     The degrees of freedom (DOFs) are vertical displacements [m], positive
     downward. The linear part of the track is M u'' + C u' + K u = f with
-    lumped (diagonal) mass and damping and a banded stiffness; the nonlinear
+    lumped (diagonal) mass, dashpots to ground and a banded stiffness (and
+    optionally banded dashpots between DOFs); the nonlinear
     part is a set of unilateral supports, each a spring and dashpot from one
     DOF to the ground that acts only while u[dof] > gap (Eq. 1).
 
@@ -58,6 +60,10 @@ class DiscreteTrack:
         force and the length of track that reaction carries [m].
     core_m : tuple of float
         The core of the window [m]; outside it are the absorbing layers.
+    coupling_damping_band : numpy.ndarray, optional
+        Dashpots between DOFs (the rail pads between rail and sleeper) [N s/m],
+        in the storage of ``stiffness_band``; None where every dashpot acts
+        to ground (``damping``).
     """
 
     x_rail: np.ndarray
@@ -75,6 +81,7 @@ class DiscreteTrack:
     reaction_dof: np.ndarray
     reaction_length: np.ndarray
     core_m: tuple
+    coupling_damping_band: np.ndarray = None
 
     @property
     def n_dof(self):
@@ -100,6 +107,14 @@ class DiscreteTrack:
             s = np.minimum(np.where(lo > a, np.clip((x - a) / (lo - a), 0, 1), 1.0),
                            np.where(b > hi, np.clip((b - x) / (b - hi), 0, 1), 1.0))
         return np.sin(0.5 * np.pi * s) ** 2
+
+    def coupling_damping_force(self, velocity):
+        """The force of the dashpots between DOFs at DOF velocities ``velocity`` [N]
+        (zeros where there are none)."""
+        if self.coupling_damping_band is None:
+            return np.zeros_like(velocity)
+        band = self.coupling_damping_band
+        return blas.dsbmv(band.shape[0] - 1, 1.0, band, velocity)
 
     def __post_init__(self):
         support_at = np.full(self.n_dof, -1)
