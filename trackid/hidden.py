@@ -24,7 +24,8 @@ reveals) unless the hidden cause is ``foundation_damping``. The causes:
     wheels crossing its ends set the rail ringing: a stiffness transition,
     another effect than the one hidden).
 ``discrete_supports``
-    the two-layer track at sleeper spacing 0.55-0.75 m, pads 60-300 MN/m.
+    the two-layer track at sleeper spacing 0.55-0.75 m, pads 60-300 MN/m
+    with 40-100 kN s/m of damping.
 ``track_grid_resonance``
     the two-layer track whose sleepers carry the ballast that moves with
     them (:func:`track_grid`), set ringing by the wheels rolling over a random
@@ -53,7 +54,7 @@ the sleepers out) the correct verdict of a cautious diagnosis is ``none``.
 Below the threshold of the cause's extension (``Model.min_explained``: 0.2
 noise levels for the stiffening, 0.3 for the sleepers, 0.4 for damping) in
 the README's 50-case table (seeds 100-149): 16 of 50 stiffening, 6 of 50
-discrete-support and 4 of 50 damped records at 5 um; 27, 26 and 19 at
+discrete-support and 4 of 50 damped records at 5 um; 27, 27 and 19 at
 15 um. The ranges are kept
 as they are met on track rather than narrowed to the detectable part; the
 table counts these records as misses.
@@ -110,6 +111,9 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05):
     if cause not in HIDDEN:
         raise ValueError(f"cause must be one of {HIDDEN}, got {cause!r}")
     rng = np.random.default_rng(seed)
+    # the pads' damping has a stream of its own: a seed's other draws (train,
+    # track, noise) do not depend on whether the pads are damped
+    pad_rng = np.random.default_rng([seed, 1])
     full = load_train(str(rng.choice(catalogue())))
     train = Train(f"{full.id}-2", f"first two vehicles of {full.name}", full.source,
                   full.vehicles[:2])
@@ -145,17 +149,17 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05):
         accel = rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 1.0)
         truth["acceleration_m_s2"] = accel
     elif cause == "discrete_supports":
-        a, kp, kb = sleeper_supports(rng, p["foundation_modulus"])
+        a, kp, kb, cp = sleeper_supports(rng, p["foundation_modulus"], pad_rng)
         track = DiscreteSupportTrack.from_parameters(
-            DISCRETE_TRACK_PARAMETERS, sleeper_spacing=a, pad_stiffness=kp,
+            DISCRETE_TRACK_PARAMETERS, sleeper_spacing=a, pad_stiffness=kp, pad_damping=cp,
             ballast_stiffness=kb, ballast_damping=p["foundation_damping"] * a,
             sleeper_x0_m=rng.uniform(0.0, a))
-        truth.update(spacing_m=a, pad_stiffness_MN_per_m=kp * 1e-6,
+        truth.update(spacing_m=a, pad_stiffness_MN_per_m=kp * 1e-6, pad_damping_kN_s_per_m=cp * 1e-3,
                      L_m=track.characteristic_length_m())
     elif cause == "track_grid_resonance":
         # the wheels' rolling over the rail's short-wave profile sets the track grid ringing
         speed = truth["speed_m_s"] = rng.uniform(25.0, 45.0)
-        track = track_grid(rng, p["foundation_modulus"])
+        track = track_grid(rng, p["foundation_modulus"], pad_rng)
         level = int(rng.choice([5, 6]))
         irregularity = random_profile(level, start_m=-12.0, end_m=12.0, seed=rng,
                                       wavelength_m=(0.5, 10.0))
@@ -220,26 +224,28 @@ def boussinesq_ground(wheel_x_m, loads_N, *, distance_m, modulus, poisson=0.3):
     return (np.asarray(loads_N, float) * (1 - poisson ** 2) / (np.pi * modulus * r)).sum(axis=1)
 
 
-def sleeper_supports(rng, foundation_modulus):
-    """Sleeper spacing [m], pad and ballast stiffness per rail seat [N/m], drawn by ``rng``.
+def sleeper_supports(rng, foundation_modulus, pad_rng):
+    """Sleeper spacing [m], pad and ballast stiffness per rail seat [N/m] and
+    the pad's dashpot [N s/m], drawn at random.
 
     a = 0.55-0.75 m; pads 60-300 MN/m, at least 1.5 times the stiffness of
     pad and ballast in series, which is ``foundation_modulus`` times a (the
-    drawn L, Eq. 8).
+    drawn L, Eq. 8), with 40-100 kN s/m of damping (seeds/002: 43 kN s/m for
+    a soft pad, 93 for a stiff one) drawn by ``pad_rng``.
 
     Parameters
     ----------
-    rng : numpy.random.Generator
+    rng, pad_rng : numpy.random.Generator
     foundation_modulus : float
         Equivalent modulus k of Eq. (8) [N/m^2].
     """
     a = rng.uniform(0.55, 0.75)
     k_series = foundation_modulus * a
     kp = max(rng.uniform(60e6, 300e6), 1.5 * k_series)
-    return a, kp, 1.0 / (1.0 / k_series - 1.0 / kp)
+    return a, kp, 1.0 / (1.0 / k_series - 1.0 / kp), pad_rng.uniform(40e3, 100e3)
 
 
-def track_grid(rng, foundation_modulus):
+def track_grid(rng, foundation_modulus, pad_rng):
     """A two-layer track whose track grid rings on the ballast, parameters drawn by ``rng``.
 
     Rail (60 kg/m) on pads and ballast of :func:`sleeper_supports`; each rail
@@ -249,7 +255,8 @@ def track_grid(rng, foundation_modulus):
 
     Parameters
     ----------
-    rng : numpy.random.Generator
+    rng, pad_rng : numpy.random.Generator
+        As for :func:`sleeper_supports`.
     foundation_modulus : float
         Equivalent modulus k of Eq. (8) [N/m^2].
 
@@ -257,13 +264,13 @@ def track_grid(rng, foundation_modulus):
     -------
     trackid.dynamics.discrete.DiscreteSupportTrack
     """
-    a, kp, kb = sleeper_supports(rng, foundation_modulus)
+    a, kp, kb, cp = sleeper_supports(rng, foundation_modulus, pad_rng)
     mass = rng.uniform(120.0, 160.0) + rng.uniform(300.0, 1600.0)
     zeta = rng.uniform(0.03, 0.15)
     rail = DISCRETE_TRACK_PARAMETERS["rail_mass_per_length"] * a
     return DiscreteSupportTrack.from_parameters(
-        DISCRETE_TRACK_PARAMETERS, sleeper_spacing=a, pad_stiffness=kp, ballast_stiffness=kb,
-        sleeper_mass=mass, ballast_damping=2 * zeta * np.sqrt(kb * (mass + rail)),
+        DISCRETE_TRACK_PARAMETERS, sleeper_spacing=a, pad_stiffness=kp, pad_damping=cp,
+        ballast_stiffness=kb, sleeper_mass=mass, ballast_damping=2 * zeta * np.sqrt(kb * (mass + rail)),
         sleeper_x0_m=rng.uniform(0.0, a))
 
 
