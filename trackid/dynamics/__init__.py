@@ -45,7 +45,8 @@ whole track with
 * ``discretise(*, core_m, dx_m, absorbing_length_m, x_align_m) -> DiscreteTrack``.
 
 A :class:`DiscreteTrack` is plain data over the window: lumped ``mass`` and
-``damping`` per DOF, the linear stiffness as a symmetric positive band
+``damping`` (dashpots to ground) per DOF, optionally dashpots between DOFs
+(``coupling_damping_band``, the rail pads'), the linear stiffness as a symmetric positive band
 ``stiffness_band`` (LAPACK upper storage, any half-bandwidth), the rail nodes
 ``x_rail`` (uniform spacing ``dx``) and their DOFs ``rail_dof`` (wheels and
 sensors act there), and the **unilateral supports** of Eq. (1): for each, a DOF,
@@ -56,14 +57,13 @@ ground springs (``ground_stiffness``, ``ground_damping``) and ``reaction_dof`` /
 A discretely supported two-layer track (rail on pads on sleeper masses on
 ballast springs, each sleeper with its own gap, papers 001/003/004) is one more
 track model: its rail nodes and sleeper DOFs interleaved by position keep the
-stiffness banded, pads are off-diagonal stiffness, the ballast under each
+stiffness banded, pads are off-diagonal stiffness and damping, the ballast under each
 sleeper is a unilateral support on the sleeper DOF with that sleeper's gap, and
 ``reaction_dof`` points at the sleeper. Wheels, contact laws, the Newmark
 integrator with its contact states and factor cache, the sensors and
-:func:`simulate_passage` are shared unchanged. (The integrator takes damping as
-dashpots to ground, i.e. a diagonal C; pad dashpots between rail and sleeper
-would need the history product ``M a~ + C v~`` of ``integrate`` taken with a
-banded C, its one place that assumes a diagonal.)
+:func:`simulate_passage` are shared unchanged; the integrator adds the pads'
+dashpots to its matrix and their force C_p (2/dt u + v) to each step's history
+product.
 
 The **vehicle** is :class:`Wheels`: per-wheel offsets, static loads, unsprung
 masses, one :class:`Motion` and a contact law (None = rigid, or

@@ -12,9 +12,10 @@ sleeper DOFs are interleaved by position, so the stiffness stays banded, and
 the model discretises into the :class:`~trackid.dynamics.track.DiscreteTrack`
 that the integrator, wheels and sensors already use.
 
-Rail pads here are springs only: the integrator takes damping as dashpots to
-ground (a diagonal C), and pad dashpots between rail and sleeper are not
-diagonal. The ballast dashpots are to ground and carry the track's damping.
+Rail pads are a spring and a dashpot between rail and sleeper; the pads'
+dashpots are the discretised track's ``coupling_damping_band`` (off the
+diagonal, like the pads' springs in the stiffness), the ballast dashpots act
+to ground.
 
 :class:`StiffeningFoundationTrack` is the one-beam model with the same
 stiffening law on its continuous foundation, along the whole rail or over a
