@@ -341,6 +341,62 @@ def test_a_step_is_named_only_where_the_zero_line_moves_across_the_train():
     assert not step_confirmed(step(float("nan"), float("nan")))
 
 
+def test_the_zero_line_slopes_on_either_side_tell_a_step_from_a_drift():
+    from trackid.diagnose import sides_show, step_confirmed
+
+    def step(slopes_um_s, se_um_s, drift_mm=0.0212):
+        sides = {f"slope_{k}_mm_s": s * 1e-3 for k, s in zip(("before", "after"), slopes_um_s)}
+        sides.update({f"slope_{k}_se_mm_s": se_um_s * 1e-3 for k in ("before", "after")})
+        return _finding("zero_line_step", -500.0, 0.5, parameters={"step_mm": 0.02},
+                        zero_line_change={"change_mm": 0.021, "se_mm": 0.0005, "before_s": 0.3,
+                                          "after_s": 2.3, "drift_predicts_mm": drift_mm, **sides})
+    # a change of 21 um over the 2 s between the sides: a drift would move them by 10.5 um/s
+    level, moving, unclear = step((0.5, -1.0), 2.0), step((9.0, 12.0), 2.0), step((0.5, -1.0), 8.0)
+    assert [sides_show(f.zero_line_change) for f in (level, moving, unclear)] == [
+        "level", "moving", "undecided"]
+    # level sides confirm the step that the drift's extrapolation predicts as
+    # well; moving ones refuse it even where the drift's fit predicts worse
+    assert step_confirmed(level) and not step_confirmed(unclear)
+    assert not step_confirmed(moving) and not step_confirmed(step((9.0, 12.0), 2.0, drift_mm=0.05))
+    assert step_confirmed(step((0.5, -1.0), 8.0, drift_mm=0.05))
+
+
+@pytest.mark.parametrize("cause, seed, sides", [("zero_line_step", 23, "level"),
+                                                 ("baseline_drift", 17, "moving")])
+def test_the_sides_of_the_train_name_a_step_the_drift_fits_as_well_and_refuse_a_drift(cause, seed, sides):
+    # dev step seed 23: the drift's fit, extrapolated, predicts the change
+    # (+31.8 um) as well as the step (+33.1 um against +32.4 um); dev drift
+    # seed 17 (a 5.3 s period): a step of -8.5 um matches the change and the
+    # drift's fit predicts -16.4 um. Without the slopes, both went the wrong way
+    from trackid.diagnose import sides_show, step_confirmed
+
+    record, train, truth = hidden_cause_record(cause, seed=seed)
+    d = diagnose(fit_record(record, train), causes=("zero_line_step", "baseline_drift"), holdout=False)
+    step = d.finding("zero_line_step")
+    assert sides_show(step.zero_line_change) == sides
+    assert step_confirmed(step) == (cause == "zero_line_step")
+    if cause == "zero_line_step":
+        assert d.verdict == cause
+        assert step.parameters["step_mm"] == pytest.approx(truth["step_mm"], rel=0.05)
+    else:
+        assert d.verdict != "zero_line_step" and "keeps moving" in step.notes[-1]
+
+
+def test_the_zero_line_slopes_are_read_before_and_after_the_train():
+    from trackid.passage import zero_line_slopes
+
+    rng = np.random.default_rng(4)
+    n = 3000
+    t = np.arange(n) / 2400.0
+    rel = np.linspace(20.0, -20.0, n)[:, None] + np.array([0.0, -5.0])[None, :]
+    z = rng.normal(0.0, 5e-6, n) + np.where(t < 0.6, 12e-6 * t, -30e-6 * t)
+    (before, se0), (after, se1) = zero_line_slopes(t, z, rel)
+    side = t[rel[:, 0] > 8.0]
+    assert se0 == pytest.approx(5e-6 / np.sqrt(np.sum((side - side.mean()) ** 2)), rel=0.15)
+    assert abs(before - 12e-6) < 3 * se0 and abs(after + 30e-6) < 3 * se1
+    assert np.isnan(zero_line_slopes(t[:1000], z[:1000], rel[:1000])[1][0])
+
+
 def test_the_step_scan_is_the_least_squares_step_at_every_split():
     from trackid.diagnose import step_scan
 

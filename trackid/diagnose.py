@@ -55,6 +55,13 @@ rail's profile drives it through the unsprung masses, whatever the static
 load); see :func:`load_scaling_delta_bic`. A train whose wheels carry about
 equal loads leaves the question open.
 
+A step and a drift of the zero line both change it across the train. The
+samples far from the train, in neither fit, tell them apart
+(:func:`step_confirmed`): the change must match the step, and the zero line
+must be level on both sides of the train where the sides are long and quiet
+enough to show a drift's slope (:func:`sides_show`), else the drift's fit,
+extrapolated to them, must predict the change worse than the step does.
+
 Gain is measured three ways: RMS before and after; the Bayesian information
 criterion, charged ln(n_eff) per extra parameter, where n_eff is the sample
 count of the residual treated as AR(1) noise, n (1 - rho) / (1 + rho) with rho
@@ -81,7 +88,8 @@ from . import elastic
 from .dynamics import steady_state_deflection
 from .params import TRACK_PARAMETERS
 from .identify import MAX_LOAD_TO_NOMINAL
-from .passage import effective_fraction, noise_level, zero_line_change, zero_line_sides
+from .passage import (effective_fraction, lag1_correlation, noise_level, zero_line_change,
+                      zero_line_sides, zero_line_slopes)
 from .record import finite_or_none
 
 #: Samples within this distance of an axle enter the diagnosis [m].
@@ -126,6 +134,10 @@ STEADY_LINE_SE = 4.0
 #: three rows with a 20 um knock, 5 um) real steps agreed within 11 %; the
 #: step fitted to a drift was 40 % or more short of its change.
 STEP_CONFIRMATION = 0.25
+#: The zero line's slopes on the two sides of the train (:func:`zero_line_slopes`)
+#: contradict a slope when their chi-square against it exceeds this (two
+#: degrees of freedom, 1 % of level sides would exceed it by chance).
+SIDES_CHI2 = 9.21
 #: The named causes of DESIGN.md section 4, in its order.
 CAUSES = ("foundation_damping", "void_zone", "discrete_supports", "track_grid_resonance",
           "nonlinear_foundation", "sensor_base_motion", "speed_change", "baseline_drift",
@@ -175,8 +187,10 @@ class Context:
         deflection, each part's straight line removed [mm].
     zero_change : dict
         :func:`zero_line_change` of the record, ``change_mm`` and ``se_mm``
-        [mm], and the mean times of the two sides, ``before_s`` and
-        ``after_s`` [s] (NaN where the record lacks them).
+        [mm], the mean times of the two sides, ``before_s`` and ``after_s``
+        [s], and their :func:`zero_line_slopes`, ``slope_before_mm_s``,
+        ``slope_after_mm_s`` and their ``..._se_mm_s`` [mm/s] (NaN where the
+        record lacks them).
     zero_step_mm : numpy.ndarray, optional
         A step of the zero line found in the record (:func:`corrected_for_step`),
         part of every model's prediction [mm].
@@ -273,10 +287,14 @@ def context_from_fit(fit, *, channel=None, margin_m=ANALYSIS_MARGIN_M,
 
 
 def _zero_change(t, z, rel):
-    """The record's :func:`zero_line_change` [mm] and the mean times of its sides [s]."""
+    """The record's :func:`zero_line_change` [mm], the mean times of its sides [s]
+    and their :func:`zero_line_slopes` [mm/s]."""
     change, se = zero_line_change(z, rel)
     before, after = (float(np.mean(t[m])) if m.any() else float("nan") for m in zero_line_sides(z, rel))
-    return {"change_mm": change * 1e3, "se_mm": se * 1e3, "before_s": before, "after_s": after}
+    (s0, e0), (s1, e1) = zero_line_slopes(t, z, rel)
+    return {"change_mm": change * 1e3, "se_mm": se * 1e3, "before_s": before, "after_s": after,
+            "slope_before_mm_s": s0 * 1e3, "slope_before_se_mm_s": e0 * 1e3,
+            "slope_after_mm_s": s1 * 1e3, "slope_after_se_mm_s": e1 * 1e3}
 
 
 def _bogie_index(offsets_m, max_spacing_m=3.5):
@@ -961,8 +979,7 @@ def parameter_covariance(jac, r):
         Residual at the optimum, (n,).
     """
     s2 = float(r @ r) / max(r.size - jac.shape[1], 1)
-    rho = float(r[1:] @ r[:-1] / max(r @ r, 1e-300))
-    return np.linalg.pinv(jac.T @ jac) * s2 / effective_fraction(rho)
+    return np.linalg.pinv(jac.T @ jac) * s2 / effective_fraction(lag1_correlation(r))
 
 
 def quiet_samples(t, z, rel, *, clearance_m=8.0):
@@ -1070,9 +1087,9 @@ class Finding:
     #: track_grid_resonance only: :func:`steady_line` at the ringing's frequency
     #: (``frequency_hz``, ``amplitude_mm``, ``se_mm``); None otherwise
     steady_line: dict = None
-    #: zero_line_step only: :func:`zero_line_change` (``change_mm``, ``se_mm``) and
-    #: the change the drift's fit predicts (``drift_predicts_mm``, :func:`drift_change_mm`);
-    #: None otherwise
+    #: zero_line_step only: ``Context.zero_change`` (the change across the
+    #: train, the sides' mean times and slopes) and the change the drift's fit
+    #: predicts (``drift_predicts_mm``, :func:`drift_change_mm`); None otherwise
     zero_line_change: dict = None
 
     @property
@@ -1139,18 +1156,44 @@ def is_steady(finding, noise_mm):
 def step_confirmed(finding):
     """The zero line after the train differs from the one before, by two
     standard errors, and by the finding's step, within ``STEP_CONFIRMATION``
-    of it and two standard errors (:func:`zero_line_change`), and the step
-    predicts that change better than the drift's fit does (where it was
-    fitted, :func:`drift_change_mm`: a drift keeps moving the zero line
-    before and after the passage). The samples far from the train are in
-    neither fit: they test both. False where the record does not show both
-    sides (a voided rail still ringing after the train leaves its zero line
-    uncertain by tens of micrometres)."""
+    of it and two standard errors (:func:`zero_line_change`), and it is a
+    step, not a drift (:func:`sides_show`): level on both sides of the train
+    where they tell, else the step predicts that change better than the
+    drift's fit does (where it was fitted, :func:`drift_change_mm`). The
+    samples far from the train are in neither fit: they test both. False
+    where the record does not show both sides (a voided rail still ringing
+    after the train leaves its zero line uncertain by tens of micrometres)."""
+    z = finding.zero_line_change or {}
+    sides = sides_show(z)
+    return bool(change_matches_step(finding) and sides != "moving"
+                and (sides == "level" or not drift_predicts_as_well(finding)))
+
+
+def change_matches_step(finding):
+    """The zero line's change across the train (``Finding.zero_line_change``)
+    is two standard errors from zero and within ``STEP_CONFIRMATION`` of the
+    finding's step and two standard errors of it."""
     z = finding.zero_line_change or {}
     step = finding.parameters["step_mm"]
     d, se = z.get("change_mm", np.nan), z.get("se_mm", np.nan)
-    return bool(abs(d) > 2 * se and abs(d - step) <= STEP_CONFIRMATION * abs(step) + 2 * se
-                and not drift_predicts_as_well(finding))
+    return bool(abs(d) > 2 * se and abs(d - step) <= STEP_CONFIRMATION * abs(step) + 2 * se)
+
+
+def sides_show(z):
+    """What the zero line's slopes on the two sides of the train say (``z`` as
+    ``Finding.zero_line_change``): ``"moving"`` where they are not level (their
+    chi-square against 0 exceeds ``SIDES_CHI2``: a drift), ``"level"`` where
+    they are and a drift at the change's mean rate between the sides would
+    not be (a step of the sensor), else ``"undecided"`` (sides too short or
+    too noisy for the drift's rate to show)."""
+    slopes = np.array([z.get("slope_before_mm_s", np.nan), z.get("slope_after_mm_s", np.nan)])
+    se = np.array([z.get("slope_before_se_mm_s", np.nan), z.get("slope_after_se_mm_s", np.nan)])
+    rate = z.get("change_mm", np.nan) / (z.get("after_s", np.nan) - z.get("before_s", np.nan))
+    if not np.all(np.isfinite(slopes) & (se > 0)) or not np.isfinite(rate):
+        return "undecided"
+    if np.sum((slopes / se) ** 2) > SIDES_CHI2:
+        return "moving"
+    return "level" if np.sum(((slopes - rate) / se) ** 2) > SIDES_CHI2 else "undecided"
 
 
 def drift_predicts_as_well(finding):
@@ -1422,22 +1465,28 @@ def step_finding(ctx, base, ext, drift, seconds):
     change, se = z.get("change_mm", np.nan), z.get("se_mm", np.nan)
     predicted = np.nan if drift is None else drift_change_mm(ctx, drift)
     f = replace(new_finding(ctx, base, "zero_line_step", ext, seconds),
-                zero_line_change={"change_mm": change, "se_mm": se, "drift_predicts_mm": predicted})
+                zero_line_change={**z, "drift_predicts_mm": predicted})
     step_um = f.parameters["step_mm"] * 1e3
-    if drift_predicts_as_well(f):
-        note = (f"the zero line moves by {change * 1e3:+.1f} +- {se * 1e3:.1f} um across the train, "
-                f"which the drift's fit ({predicted * 1e3:+.1f} um) predicts as well as a step of "
-                f"{step_um:+.1f} um does: no step of the sensor")
-    elif step_confirmed(f):
+    across = f"the zero line moves by {change * 1e3:+.1f} +- {se * 1e3:.1f} um across the train"
+    sides = sides_show(f.zero_line_change)
+    slopes = " and ".join(f"{z.get(f'slope_{s}_mm_s', np.nan) * 1e3:+.1f} +- "
+                          f"{z.get(f'slope_{s}_se_mm_s', np.nan) * 1e3:.1f}" for s in ("before", "after"))
+    slopes += " um/s"
+    if step_confirmed(f):
         note = (f"the zero line jumps by {step_um:+.1f} um at {f.parameters['step_time_s']:.4f} s and by "
-                f"{change * 1e3:+.1f} +- {se * 1e3:.1f} um across the train: the sensor's (a knock on "
-                "the reference beam, the tip slipping on the rail foot); the other extensions are "
-                "fitted to the record less this step")
-    elif np.isfinite(change):
-        note = (f"the zero line moves by {change * 1e3:+.1f} +- {se * 1e3:.1f} um across the train, "
-                f"not by the step's {step_um:+.1f} um: no step of the sensor")
-    else:
+                f"{change * 1e3:+.1f} +- {se * 1e3:.1f} um across the train"
+                + (f", level before and after it ({slopes})" if sides == "level" else "")
+                + ": the sensor's (a knock on the reference beam, the tip slipping on the rail foot); "
+                "the other extensions are fitted to the record less this step")
+    elif not np.isfinite(change):
         note = "the record has too few samples before or after the train to show a step of its zero line"
+    elif not change_matches_step(f):
+        note = f"{across}, not by the step's {step_um:+.1f} um: no step of the sensor"
+    elif sides == "moving":
+        note = f"{across} and keeps moving before and after it ({slopes}): a drift, no step of the sensor"
+    else:
+        note = (f"{across}, which the drift's fit ({predicted * 1e3:+.1f} um) predicts as well as a step "
+                f"of {step_um:+.1f} um does: no step of the sensor")
     return replace(f, notes=f.notes + (note,))
 
 
@@ -1517,8 +1566,7 @@ def step_time_se(ctx, ext, reach=50):
     k0 = int(np.clip(np.searchsorted(t, passage_time_s(ctx, ext.parameters["step_at"])) - 1,
                      0, t.size - 2))
     r = ctx.z_mm - ext.prediction_mm
-    rho = float(r[1:] @ r[:-1] / max(r @ r, 1e-300))
-    one_sigma = float(r @ r) / max(r.size - ext.n_params, 1) / effective_fraction(rho)
+    one_sigma = float(r @ r) / max(r.size - ext.n_params, 1) / effective_fraction(lag1_correlation(r))
     ks = np.arange(max(k0 - reach, 0), min(k0 + reach, t.size - 2) + 1)
     split = 0.5 * (t[ks] + t[ks + 1])
     cost = np.array([step_cost(ctx, ext.theta[:3], x) for x in passage_time(ctx, split)])

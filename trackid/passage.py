@@ -192,9 +192,35 @@ def zero_line_change(z, rel, *, clearance_m=8.0, min_samples=200):
     var = []
     for s in sides:
         d = s - s.mean()
-        rho = float(d[1:] @ d[:-1] / max(d @ d, 1e-300))
-        var.append(np.var(s) / (s.size * effective_fraction(rho)))
+        var.append(np.var(s) / (s.size * effective_fraction(lag1_correlation(d))))
     return float(sides[1].mean() - sides[0].mean()), float(np.sqrt(sum(var)))
+
+
+def zero_line_slopes(t, z, rel, *, clearance_m=8.0, min_samples=200):
+    """The zero line's slope before and after the train: ((slope, se), (slope, se)) [z per s].
+
+    A straight line fitted to each side (:func:`zero_line_sides`); the
+    standard error is the least-squares one under the line's residual's own
+    lag-1 correlation. A step of the sensor leaves both sides level, a drift
+    keeps them moving. NaN for a side of fewer than ``min_samples``.
+    """
+    out = []
+    for m in zero_line_sides(z, rel, clearance_m=clearance_m):
+        if m.sum() < min_samples:
+            out.append((float("nan"), float("nan")))
+            continue
+        dt = t[m] - t[m].mean()
+        dz = z[m] - z[m].mean()
+        slope = float(dt @ dz / (dt @ dt))
+        r = dz - slope * dt
+        var = (r @ r) / (r.size - 2) / (dt @ dt) / effective_fraction(lag1_correlation(r))
+        out.append((slope, float(np.sqrt(var))))
+    return tuple(out)
+
+
+def lag1_correlation(d):
+    """Lag-1 autocorrelation of the zero-mean series ``d`` [-]."""
+    return float(d[1:] @ d[:-1] / max(d @ d, 1e-300))
 
 
 #: A sample this many noise levels off the running median of its neighbours is a spike.
