@@ -319,6 +319,24 @@ def test_a_knock_on_the_reference_beam_neither_fakes_nor_hides_a_track_cause(cau
             truth["damping_MN_s_per_m2"], rel=0.15)
 
 
+def test_none_only_where_the_base_model_explains_the_record_within_its_noise():
+    # DESIGN section 3: "none" when the base model explains the record within
+    # its noise; a misfit that no extension takes up is "unexplained"
+    weak = _finding("foundation_damping", -50.0, 0.001)
+    assert verdict([weak], 0.01, base_rms_mm=0.0105) == "none"       # 0.32 noise levels beyond it
+    assert verdict([weak], 0.01, base_rms_mm=0.03) == "unexplained"
+    assert verdict([weak, _finding("void_zone", -900.0, 0.025, parameters={"z_void_mm": 2.0},
+                                   se={"z_void_mm": 0.1})], 0.01, base_rms_mm=0.03) == "void_zone"
+    # dev track-grid seed 29: the fit placed a Sgns at 44.7 m/s as 31 m/s
+    # and accelerating (the ringing's peaks taken for axles) and leaves
+    # 0.28 mm against 5 um of noise; no extension takes it up (the drift and
+    # the damping explain a little and fail the held-out bogies)
+    record, train, _ = hidden_cause_record("track_grid_resonance", seed=29)
+    d = diagnose(fit_record(record, train))
+    assert d.verdict == "unexplained" and d.base.rms_mm > 20 * d.noise_mm
+    assert "no extension explains it clearly" in format_diagnosis(d)
+
+
 def test_a_step_is_named_only_where_the_zero_line_moves_across_the_train():
     from trackid.diagnose import step_confirmed
 

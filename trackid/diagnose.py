@@ -138,6 +138,12 @@ STEP_CONFIRMATION = 0.25
 #: contradict a slope when their chi-square against it exceeds this (two
 #: degrees of freedom, 1 % of level sides would exceed it by chance).
 SIDES_CHI2 = 9.21
+#: Where no extension qualifies, the base fit leaving more than this many
+#: noise levels beyond the noise (in quadrature) does not explain the record
+#: within its noise, and the verdict is "unexplained", not "none" (DESIGN.md
+#: section 3). Clean records leave at most 0.36 (the README's table, 100 at
+#: two noise levels).
+UNEXPLAINED_NOISE_LEVELS = 1.0
 #: The named causes of DESIGN.md section 4, in its order.
 CAUSES = ("foundation_damping", "void_zone", "discrete_supports", "track_grid_resonance",
           "nonlinear_foundation", "sensor_base_motion", "speed_change", "baseline_drift",
@@ -1263,8 +1269,13 @@ def beats_clearly(finding, other, noise_mm):
             and finding.delta_bic - other.delta_bic <= -MIN_DELTA_BIC)
 
 
-def verdict(findings, noise_mm):
-    """The cause whose extension wins clearly, or ``"none"``.
+def verdict(findings, noise_mm, base_rms_mm=float("nan")):
+    """The cause whose extension wins clearly, or ``"none"``, or ``"unexplained"``.
+
+    ``"none"`` where no finding qualifies and the base fit's RMS
+    ``base_rms_mm`` lies within its noise (:func:`is_unexplained`); where it
+    does not, no named cause explains what the base model misses:
+    ``"unexplained"`` (a cause outside the catalogue, or a fit that failed).
 
     A finding qualifies when it is a candidate (:func:`is_candidate`) and
     does not make the held-out axles worse; the verdict is the qualifying
@@ -1285,7 +1296,9 @@ def verdict(findings, noise_mm):
           and not f.holdout_rms_after_mm > f.holdout_rms_before_mm}
     sensor = ok.pop("zero_line_step", None)
     if not ok:
-        return "none" if sensor is None else "zero_line_step"
+        if sensor is not None:
+            return "zero_line_step"
+        return "unexplained" if is_unexplained(base_rms_mm, noise_mm) else "none"
     best = max(ok.values(), key=lambda f: f.explained_mm)
     name = best.cause
     # a model that contains a qualifying one must beat it, not only match it
@@ -1306,6 +1319,13 @@ def verdict(findings, noise_mm):
         elif name == "track_grid_resonance" and not beats_clearly(ringing, discrete, noise_mm):
             name = "discrete_supports"
     return name
+
+
+def is_unexplained(base_rms_mm, noise_mm):
+    """The base fit leaves more than ``UNEXPLAINED_NOISE_LEVELS`` noise levels
+    beyond the noise, sqrt(rms^2 - noise^2): it does not explain the record
+    within its noise."""
+    return bool(np.sqrt(max(base_rms_mm ** 2 - noise_mm ** 2, 0.0)) > UNEXPLAINED_NOISE_LEVELS * noise_mm)
 
 
 @dataclass(frozen=True)
@@ -1441,7 +1461,7 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
             findings[i] = replace(f, holdout_rms_before_mm=before, holdout_rms_after_mm=ho,
                                   seconds=f.seconds + time.perf_counter() - t0)
     return Diagnosis(fit.record, fit.channel_fit(channel).name, base, tuple(findings),
-                     verdict(findings, ctx.noise_mm), ctx.noise_mm, ctx, fits,
+                     verdict(findings, ctx.noise_mm, base.rms_mm), ctx.noise_mm, ctx, fits,
                      residual_analysis(ctx, base), time.perf_counter() - t_start,
                      base_as_read=None if base is as_read else as_read)
 
@@ -1666,6 +1686,10 @@ def format_diagnosis(d):
                       f"against one amplitude for all: dBIC {scaling:.1f} (< -{MIN_DELTA_BIC:g}: sleepers, "
                       f"> {MIN_DELTA_BIC:g}: track grid)"]
     lines += ["", f"verdict  {d.verdict}"]
+    if d.verdict == "unexplained":
+        lines.append(f"         the base fit leaves {d.base.rms_mm:.4f} mm against {d.noise_mm:.4f} mm of "
+                     "noise and no extension explains it clearly: a cause outside the catalogue, or a "
+                     "failed fit (read trackid fit's warnings: axles, speed)")
     lines += [f"note     {f.cause}: {n}" for f in d.findings for n in f.notes]
     lines += [f"cost     {d.seconds:.1f} s",
               "  rms in mm; needs: the rms an extension must explain to be named (its share of the "

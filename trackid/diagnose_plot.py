@@ -28,7 +28,7 @@ def plot_diagnosis(d, path=None, *, cause=None):
         Where to write the figure.
     cause : str, optional
         The extension to show (default the verdict, or the best finding by BIC
-        when the verdict is ``none``).
+        when the verdict is ``none`` or ``unexplained``).
 
     Returns
     -------
@@ -36,7 +36,8 @@ def plot_diagnosis(d, path=None, *, cause=None):
     """
     ctx = d.context
     if cause is None:
-        cause = d.verdict if d.verdict != "none" else min(d.findings, key=lambda f: f.delta_bic).cause
+        named = d.verdict not in ("none", "unexplained")
+        cause = d.verdict if named else min(d.findings, key=lambda f: f.delta_bic).cause
     ext, f = d.fits[cause], d.finding(cause)
     # a step of the zero line is shown against the base as fitted to the record as read
     base = d.base_as_read if cause == "zero_line_step" and d.base_as_read is not None else d.base
