@@ -1100,7 +1100,7 @@ class Finding:
 
     @property
     def explained_mm(self):
-        return float(np.sqrt(max(self.rms_before_mm ** 2 - self.rms_after_mm ** 2, 0.0)))
+        return rms_beyond(self.rms_before_mm, self.rms_after_mm)
 
     def to_dict(self):
         return {"cause": self.cause, "parameters": self.parameters,
@@ -1137,6 +1137,12 @@ def explained_threshold_mm(cause, noise_mm):
     return EXTENSIONS[cause].min_explained * noise_mm
 
 
+def rms_beyond(rms, part):
+    """What an RMS ``rms`` carries beyond a part ``part`` of it, in quadrature:
+    sqrt(rms^2 - part^2), 0 where ``part`` is the larger [as rms]."""
+    return float(np.sqrt(max(rms ** 2 - part ** 2, 0.0)))
+
+
 def beyond_steady_line_mm(finding):
     """RMS the finding explains beyond the sensor's steady line [mm].
 
@@ -1148,7 +1154,7 @@ def beyond_steady_line_mm(finding):
     line = finding.steady_line
     if line is None or not line["amplitude_mm"] > STEADY_LINE_SE * line["se_mm"]:
         return finding.explained_mm
-    return float(np.sqrt(max(finding.explained_mm ** 2 - line["amplitude_mm"] ** 2 / 2.0, 0.0)))
+    return rms_beyond(finding.explained_mm, line["amplitude_mm"] / np.sqrt(2.0))
 
 
 def is_steady(finding, noise_mm):
@@ -1264,8 +1270,7 @@ def beats_clearly(finding, other, noise_mm):
     """``finding`` explains beyond ``other`` as a candidate explains beyond the
     base model: ``MIN_EXPLAINED_TO_NOISE`` noise levels of RMS and a BIC lower
     by ``MIN_DELTA_BIC`` (both findings' BIC are relative to the same base)."""
-    beyond = np.sqrt(max(other.rms_after_mm ** 2 - finding.rms_after_mm ** 2, 0.0))
-    return (beyond >= MIN_EXPLAINED_TO_NOISE * noise_mm
+    return (rms_beyond(other.rms_after_mm, finding.rms_after_mm) >= MIN_EXPLAINED_TO_NOISE * noise_mm
             and finding.delta_bic - other.delta_bic <= -MIN_DELTA_BIC)
 
 
@@ -1325,7 +1330,7 @@ def is_unexplained(base_rms_mm, noise_mm):
     """The base fit leaves more than ``UNEXPLAINED_NOISE_LEVELS`` noise levels
     beyond the noise, sqrt(rms^2 - noise^2): it does not explain the record
     within its noise."""
-    return bool(np.sqrt(max(base_rms_mm ** 2 - noise_mm ** 2, 0.0)) > UNEXPLAINED_NOISE_LEVELS * noise_mm)
+    return rms_beyond(base_rms_mm, noise_mm) > UNEXPLAINED_NOISE_LEVELS * noise_mm
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from .diagnose import EXTENSIONS, diagnose, explained_threshold_mm
+from .diagnose import EXTENSIONS, diagnose, explained_threshold_mm, rms_beyond
 from .hidden import HIDDEN, NOISE_LEVELS, hidden_cause_record
 from .identify import fit_record
 
@@ -97,7 +97,7 @@ def below_noise(case):
     levels its cause's extension must explain (``Model.min_explained``)."""
     if "base_rms_mm" not in case or case["cause"] not in EXTENSIONS:
         return False
-    effect = np.sqrt(max(case["base_rms_mm"] ** 2 - case["noise_mm"] ** 2, 0.0))
+    effect = rms_beyond(case["base_rms_mm"], case["noise_mm"])
     return effect < explained_threshold_mm(case["cause"], case["noise_mm"])
 
 

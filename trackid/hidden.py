@@ -74,6 +74,7 @@ from .dynamics import OneBeamTrack, simulate_passage, void_zone
 from .dynamics.discrete import (DISCRETE_TRACK_PARAMETERS, DiscreteSupportTrack,
                                 StiffeningFoundationTrack)
 from .dynamics.irregularity import random_profile
+from .dynamics.track import general_band
 from .params import EI_UIC60, TRACK_PARAMETERS
 from .synth import NOISE_LEVELS, with_lvdt_noise
 from .trains import Train, catalogue, load_train
@@ -294,19 +295,16 @@ def track_grid_frequency_hz(track, *, wheel_mass_kg=UNSPRUNG_MASS_KG, f_min_hz=5
     sensor = d.rail_dof[np.argmin(np.abs(d.x_rail))]
     mass = d.mass.copy()
     mass[sensor] += wheel_mass_kg
-    pads = 0.0 if d.coupling_damping_band is None else d.coupling_damping_band
     kd = d.stiffness_band.shape[0] - 1
+    stiffness = general_band(d.stiffness_band)
+    pads = 0.0 if d.coupling_damping_band is None else general_band(d.coupling_damping_band)
     force = np.zeros(d.n_dof)
     force[sensor] = 1.0
     freqs = np.arange(f_min_hz, f_max_hz, step_hz)
     amp = []
     for w in 2 * np.pi * freqs:
-        band = d.stiffness_band + 1j * w * pads
-        band[kd] += -w * w * mass + 1j * w * d.damping
-        a = np.zeros((2 * kd + 1, d.n_dof), complex)
-        a[:kd + 1] = band
-        for k in range(1, kd + 1):        # the lower band mirrors the upper one
-            a[kd + k, :-k] = band[kd - k, k:]
+        a = stiffness + 1j * w * pads
+        a[kd] += -w * w * mass + 1j * w * d.damping
         amp.append(abs(linalg.solve_banded((kd, kd), a, force)[sensor]))
     amp = np.array(amp)
     peaks = np.flatnonzero((amp[1:-1] > amp[:-2]) & (amp[1:-1] >= amp[2:])) + 1

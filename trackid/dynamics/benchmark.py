@@ -21,7 +21,7 @@ from ..trains import Train, Vehicle, repeat
 from . import integrate
 from .beam import bspline_weights
 from .simulate import simulate_passage
-from .track import OneBeamTrack
+from .track import OneBeamTrack, general_band
 from .vehicle import Motion, Wheels, wheels_from_train
 
 #: A passenger coach, 26.4 m over couplers, bogie pivots 19 m apart, 2.5 m bogies.
@@ -29,25 +29,20 @@ COACH = Vehicle("coach", (2.45, 4.95, 21.45, 23.95), 26.4, (60.0, 60.0, 60.0, 60
 
 
 def baseline_newmark(track, wheels, *, dt, n_steps):
-    """The same rigid-contact Newmark steps with one banded factor-and-solve per step.
+    """The same rigid-contact Newmark steps with one banded factor-and-solve per step,
+    on a one-beam track (rail DOFs only, every dashpot to ground).
 
     Returns the rail deflection after the last step [m] (to check the engine).
     """
     a0, a1, a2 = 4 / dt**2, 2 / dt, 4 / dt
     n, kd = track.n_dof, 3  # a wheel's 4 x 4 coupling block widens the band to 3
-    sym = np.zeros((2 * kd + 1, n))
-    band = track.stiffness_band
-    if track.coupling_damping_band is not None:
-        band = band + a1 * track.coupling_damping_band
-    for d in range(band.shape[0]):
-        sym[kd - d, d:] = sym[kd + d, :n - d] = band[-1 - d, d:]
+    sym = general_band(track.stiffness_band, kd)
     sym[kd] += a1 * track.damping + a0 * track.mass
     u, v, a = np.zeros(n), np.zeros(n), np.zeros(n)
     lo, hi = track.coupling_range_m
     for i in range(1, n_steps + 1):
         t = i * dt
-        rhs = (track.mass * (a0 * u + a2 * v + a) + track.damping * (a1 * u + v)
-               + track.coupling_damping_force(a1 * u + v))
+        rhs = track.mass * (a0 * u + a2 * v + a) + track.damping * (a1 * u + v)
         ab = sym.copy()
         x = wheels.positions(t)
         xd, acc = float(wheels.motion.speed(t)), wheels.motion.acceleration_m_s2

@@ -22,6 +22,18 @@ from .foundation import BilinearFoundation, absorbing_damping
 ABSORBER_CRITICAL_MULTIPLE = 4.0
 
 
+def general_band(band, kd=None):
+    """A symmetric matrix in upper LAPACK band storage ``band`` (kb + 1, n),
+    written in the general band storage of :func:`scipy.linalg.solve_banded`
+    with ``kd`` (default kb, at least kb) diagonals on either side."""
+    kb, n = band.shape[0] - 1, band.shape[1]
+    kd = kb if kd is None else kd
+    out = np.zeros((2 * kd + 1, n), band.dtype)
+    for d in range(kb + 1):           # diagonal d above the main one, and its mirror below
+        out[kd - d, d:] = out[kd + d, :n - d] = band[kb - d, d:]
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class DiscreteTrack:
     """A track discretised over a window: everything the integrator needs.
@@ -109,10 +121,8 @@ class DiscreteTrack:
         return np.sin(0.5 * np.pi * s) ** 2
 
     def coupling_damping_force(self, velocity):
-        """The force of the dashpots between DOFs at DOF velocities ``velocity`` [N]
-        (zeros where there are none)."""
-        if self.coupling_damping_band is None:
-            return np.zeros_like(velocity)
+        """The force of the dashpots between DOFs (``coupling_damping_band``,
+        not None) at DOF velocities ``velocity`` [N]."""
         band = self.coupling_damping_band
         return blas.dsbmv(band.shape[0] - 1, 1.0, band, velocity)
 
