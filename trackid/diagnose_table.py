@@ -26,7 +26,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from .diagnose import EXTENSIONS, diagnose, explained_threshold_mm, is_candidate, rms_beyond
-from .hidden import HIDDEN, NOISE_LEVELS, hidden_cause_record
+from .hidden import HIDDEN, NOISE_LEVELS, SIZES, hidden_cause_record
 from .identify import fit_record
 
 #: The parameter compared with the truth per cause: (reported name, truth name, scale).
@@ -44,12 +44,14 @@ MAIN_PARAMETER = {
 }
 
 
-def run_case(cause, seed, noise):
-    """Diagnose one generated record; a dict for the log."""
+def run_case(cause, seed, noise, sizes=None):
+    """Diagnose one generated record (``sizes`` as for :func:`hidden_cause_record`); a dict for the log."""
     t0 = time.perf_counter()
-    rec, train, truth = hidden_cause_record(cause, seed=seed, noise=noise)
+    rec, train, truth = hidden_cause_record(cause, seed=seed, noise=noise, sizes=sizes)
     t1 = time.perf_counter()
     out = {"cause": cause, "seed": seed, "noise": noise, "truth": truth, "simulate_s": t1 - t0}
+    if sizes:
+        out["sizes"] = sizes
     try:
         d = diagnose(fit_record(rec, train))
     except Exception as e:          # a refused record is a wrong verdict, logged
@@ -144,6 +146,26 @@ def summarise(cases):
     return "\n".join(rows)
 
 
+def parse_sizes(ap, text, causes):
+    """``--sizes`` as a dict, checked against every cause of the run (``ap.error`` if not one's)."""
+    sizes = {}
+    for item in filter(None, text.split(",")):
+        name, sep, value = item.partition("=")
+        try:
+            sizes[name.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep:
+            ap.error(f"--sizes: {item!r} is not NAME=VALUE with a number")
+    for cause in causes:
+        allowed = {"speed_m_s", "L_m", *SIZES.get(cause, ())}
+        unknown = sorted(set(sizes) - allowed)
+        if unknown:
+            ap.error(f"--sizes: {', '.join(unknown)} not a parameter of {cause} records; "
+                     f"expected some of {', '.join(sorted(allowed))}")
+    return sizes
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m trackid.diagnose_table", description=__doc__.split("\n")[0])
     ap.add_argument("--cases", type=int, default=50, help="records per cause and noise level")
@@ -152,6 +174,9 @@ def main(argv=None):
                     help=f"comma-separated noise levels of {', '.join(NOISE_LEVELS)}")
     ap.add_argument("--causes", default=",".join(HIDDEN),
                     help=f"comma-separated causes of {', '.join(HIDDEN)}")
+    ap.add_argument("--sizes", default="", metavar="NAME=VALUE,...",
+                    help="hidden parameters set instead of drawn, in the units of their names "
+                         "(speed_m_s, L_m and those of trackid.hidden.SIZES), e.g. acceleration_m_s2=1.5")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes")
     ap.add_argument("--log", default="diagnose_table.jsonl", help="JSON line per case (appended)")
     ap.add_argument("--summarise", metavar="LOG", help="only print the table of a log")
@@ -165,8 +190,9 @@ def main(argv=None):
         unknown = [v for v in given.split(",") if v not in known]
         if unknown:
             ap.error(f"{option}: unknown {', '.join(unknown)}; expected some of {', '.join(known)}")
-    jobs = [(c, s, n) for n in args.noise.split(",") for s in range(args.first_seed, args.first_seed + args.cases)
-            for c in args.causes.split(",")]
+    sizes = parse_sizes(ap, args.sizes, args.causes.split(","))
+    jobs = [(c, s, n, sizes) for n in args.noise.split(",")
+            for s in range(args.first_seed, args.first_seed + args.cases) for c in args.causes.split(",")]
     done = []
     with open(args.log, "a") as log, ProcessPoolExecutor(max_workers=args.jobs) as pool:
         for case in pool.map(run_case, *zip(*jobs)):

@@ -87,8 +87,17 @@ SAMPLING_RATE_HZ = 2400.0
 #: Unsprung mass per wheel of the simulated vehicles [kg] (Table 1 of seeds/000).
 UNSPRUNG_MASS_KG = TRACK_PARAMETERS["paper-table1"]["unsprung_mass"]
 
+#: The hidden parameters that ``hidden_cause_record(sizes=...)`` sets, per
+#: cause, besides ``speed_m_s`` and ``L_m``.
+SIZES = {"foundation_damping": ("damping_MN_s_per_m2",),
+         "void_zone": ("z_void_mm", "length_m", "centre_m"),
+         "nonlinear_foundation": ("stiffening_ratio",),
+         "speed_change": ("acceleration_m_s2",),
+         "baseline_drift": ("drift_across_passage_mm",),
+         "zero_line_step": ("step_mm",)}
 
-def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05):
+
+def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=None):
     """Simulate one passage with ``cause`` hidden in it.
 
     Parameters
@@ -101,6 +110,11 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05):
         A key of ``NOISE_LEVELS`` or a dict like its values.
     dt, dx : float
         Time step [s] and rail node spacing [m] of the forward model.
+    sizes : dict, optional
+        Hidden parameters set instead of drawn, by their names in ``truth``:
+        ``speed_m_s`` and ``L_m`` for every cause, those of ``SIZES`` for
+        theirs. For effects beyond the ranges above; every draw is still
+        made, so the record's other parameters and its noise are ``seed``'s.
 
     Returns
     -------
@@ -111,6 +125,16 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05):
     """
     if cause not in HIDDEN:
         raise ValueError(f"cause must be one of {HIDDEN}, got {cause!r}")
+    sizes = dict(sizes or {})
+    unknown = set(sizes) - {"speed_m_s", "L_m", *SIZES.get(cause, ())}
+    if unknown:
+        raise ValueError(f"sizes {sorted(unknown)} are not parameters of {cause!r} records; "
+                         f"expected some of {['speed_m_s', 'L_m', *SIZES.get(cause, ())]}")
+
+    def given(name, drawn, scale=1.0):
+        # the drawn value [SI], or the given one (in the units of truth[name] = value * scale)
+        return float(sizes[name]) / scale if name in sizes else drawn
+
     rng = np.random.default_rng(seed)
     # the pads' damping has a stream of its own: a seed's other draws (train,
     # track, noise) do not depend on whether the pads are damped
@@ -119,8 +143,8 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05):
     train = Train(f"{full.id}-2", f"first two vehicles of {full.name}", full.source,
                   full.vehicles[:2])
     loads = train.nominal_wheel_loads_N * rng.uniform(0.9, 1.1, train.n_axles)
-    speed = rng.uniform(15.0, 45.0)
-    L = rng.uniform(0.6, 0.9)
+    speed = given("speed_m_s", rng.uniform(15.0, 45.0))
+    L = given("L_m", rng.uniform(0.6, 0.9))
     p = dict(TRACK_PARAMETERS["paper-table1"], ei=EI_UIC60,
              foundation_modulus=float(elastic.foundation_modulus(EI_UIC60, L)),
              foundation_damping=rng.uniform(0.0, 0.01e6))
@@ -128,12 +152,13 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05):
     track = OneBeamTrack.from_parameters(p)
     accel, irregularity = 0.0, None
     if cause == "foundation_damping":
-        p["foundation_damping"] = rng.uniform(0.1e6, 0.6e6)
-        speed = truth["speed_m_s"] = rng.uniform(25.0, 45.0)
+        p["foundation_damping"] = given("damping_MN_s_per_m2", rng.uniform(0.1e6, 0.6e6), 1e-6)
+        speed = truth["speed_m_s"] = given("speed_m_s", rng.uniform(25.0, 45.0))
         track = OneBeamTrack.from_parameters(p)
         truth["damping_MN_s_per_m2"] = p["foundation_damping"] * 1e-6
     elif cause == "void_zone":
-        depth, length, centre = rng.uniform(0.5e-3, 4e-3), rng.uniform(1.2, 4.0), rng.uniform(-0.5, 0.5)
+        depth = given("z_void_mm", rng.uniform(0.5e-3, 4e-3), 1e3)
+        length, centre = given("length_m", rng.uniform(1.2, 4.0)), given("centre_m", rng.uniform(-0.5, 0.5))
         track = OneBeamTrack.from_parameters(p, void_depth=void_zone(
             start_m=centre - length / 2, end_m=centre + length / 2, depth_m=depth))
         truth.update(z_void_mm=depth * 1e3, length_m=length, centre_m=centre)
@@ -143,11 +168,11 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05):
         # share of the heaviest wheel's static deflection
         loads = np.where(train.axle_vehicle == 0, 1.0, rng.uniform(0.25, 0.7)) * loads
         z_heavy = float(elastic.peak_deflection(loads.max(), EI_UIC60, L))
-        ratio, share = rng.uniform(0.5, 2.0), rng.uniform(0.3, 0.6)
+        ratio, share = given("stiffening_ratio", rng.uniform(0.5, 2.0)), rng.uniform(0.3, 0.6)
         track = StiffeningFoundationTrack(track, ratio * p["foundation_modulus"], share * z_heavy)
         truth.update(stiffening_ratio=ratio, engage_mm=share * z_heavy * 1e3)
     elif cause == "speed_change":
-        accel = rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 1.0)
+        accel = given("acceleration_m_s2", rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 1.0))
         truth["acceleration_m_s2"] = accel
     elif cause == "discrete_supports":
         a, kp, kb, cp = sleeper_supports(rng, p["foundation_modulus"], pad_rng)
@@ -159,7 +184,7 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05):
                      L_m=track.characteristic_length_m())
     elif cause == "track_grid_resonance":
         # the wheels' rolling over the rail's short-wave profile sets the track grid ringing
-        speed = truth["speed_m_s"] = rng.uniform(25.0, 45.0)
+        speed = truth["speed_m_s"] = given("speed_m_s", rng.uniform(25.0, 45.0))
         track = track_grid(rng, p["foundation_modulus"], pad_rng)
         level = int(rng.choice([5, 6]))
         irregularity = random_profile(level, start_m=-12.0, end_m=12.0, seed=rng,
@@ -187,13 +212,16 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05):
         phase = rng.uniform(-np.pi / 4, np.pi / 4) + np.pi * rng.integers(2)
         drift = np.sin(2 * np.pi * (t - passes.mean()) / period + phase)
         change = float(np.diff(np.interp(passes, t, drift))[0])
-        drift *= rng.choice([-1.0, 1.0]) * rng.uniform(10e-6, 60e-6) / abs(change)
+        factor = rng.choice([-1.0, 1.0]) * rng.uniform(10e-6, 60e-6) / abs(change)
+        if "drift_across_passage_mm" in sizes:     # the change itself, signed
+            factor = given("drift_across_passage_mm", None, 1e3) / change
+        drift *= factor
         z = z + drift - drift[0]
         truth.update(drift_period_s=period,
                      drift_across_passage_mm=float(np.diff(np.interp(passes, t, drift))[0]) * 1e3)
     elif cause == "zero_line_step":
         at = rng.uniform(*sim.axle_time_s[[0, -1], 0])
-        step = rng.choice([-1.0, 1.0]) * rng.uniform(10e-6, 60e-6)
+        step = given("step_mm", rng.choice([-1.0, 1.0]) * rng.uniform(10e-6, 60e-6), 1e3)
         z = z + np.where(t >= at, step, 0.0)
         truth.update(step_mm=step * 1e3, step_time_s=float(at))
     level = NOISE_LEVELS[noise] if isinstance(noise, str) else noise
