@@ -503,6 +503,75 @@ def test_a_deep_void_whose_base_fit_runs_off_is_still_named():
     assert f.parameters["z_void_mm"] == pytest.approx(truth["z_void_mm"], rel=0.5)
 
 
+def test_a_void_deeper_than_the_generators_range_is_named():
+    # 4.9 mm under 2.1 m below a Sgns at 16 m/s (the generator draws 0.5-4 mm):
+    # the static line's loads come out at the 1.5-times-nominal bound, and
+    # contact states set by them closed every start's gap; the fit went to
+    # depth 0 and the verdict was sensor_base_motion. The first pass's states
+    # now use loads of at most the nominal ones.
+    record, train, truth = hidden_cause_record("void_zone", seed=304,
+                                               sizes={"z_void_mm": 4.9, "length_m": 2.1})
+    d = diagnose(fit_record(record, train), holdout=False)
+    assert d.verdict == "void_zone"
+    f = d.finding("void_zone")
+    assert f.rms_after_mm < 0.35 * d.base.rms_mm
+    assert f.parameters["L_m"] == pytest.approx(truth["L_m"], rel=0.05)
+    assert f.parameters["length_m"] == pytest.approx(truth["length_m"], rel=0.2)
+    # the rail spans the void: the depth is known only from below
+    assert f.parameters["z_void_lower_bound_mm"] == pytest.approx(truth["z_void_mm"], rel=0.1)
+
+
+def test_a_slow_train_braking_hard_is_named_speed_change():
+    # 1.35 m/s^2 at 15.5 m/s (the generator draws 0.2-1 m/s^2): over the two
+    # vehicles' 2.3 s the basins' timing moves by several L, and from a
+    # constant speed the fit found -0.12 m/s^2 (verdict sensor_base_motion);
+    # it now starts also from trackid fit's own passage
+    record, train, truth = hidden_cause_record("speed_change", seed=310,
+                                               sizes={"acceleration_m_s2": 1.35})
+    d = diagnose(fit_record(record, train), holdout=False)
+    assert d.verdict == "speed_change"
+    f = d.finding("speed_change")
+    assert f.parameters["acceleration_m_s2"] == pytest.approx(1.35, rel=0.02)
+    assert f.rms_after_mm < 1.1 * d.noise_mm
+
+
+def test_sizes_beyond_the_drawn_ranges_change_only_what_they_name():
+    drawn = hidden_cause_record("zero_line_step", seed=3)
+    given = hidden_cause_record("zero_line_step", seed=3, sizes={"step_mm": -0.2})
+    assert given[2]["step_mm"] == -0.2
+    assert {k: v for k, v in given[2].items() if k != "step_mm"} == \
+        {k: v for k, v in drawn[2].items() if k != "step_mm"}
+    # the same noise, quantised to 1 um after the step is added
+    jump = given[0].channels["deflection"] - drawn[0].channels["deflection"]
+    at = given[0].time >= given[2]["step_time_s"]
+    assert np.allclose(jump[at], -0.2e-3 - drawn[2]["step_mm"] * 1e-3, atol=1.01e-6)
+    assert np.allclose(jump[~at], 0.0, atol=1e-12)
+    with pytest.raises(ValueError, match=r"\['z_void_mm'\] are not parameters of 'clean'"):
+        hidden_cause_record("clean", seed=1, sizes={"z_void_mm": 3.0})
+
+
+def test_a_void_fit_that_touches_the_bottom_by_a_hair_gives_a_lower_bound():
+    from trackid.diagnose import BASE, BASE_PARAMS, EXTENSIONS, _void_reach, context_from_fit, fit_model
+    # seed 24: 3.8 mm under 1.3 m at 40 m/s; refined from 2.3 mm the fit
+    # closes the gap at 2.27 mm, 0.2 % below the RMS of the gap left open
+    model = EXTENSIONS["void_zone"]
+    record, train, truth = hidden_cause_record("void_zone", seed=24)
+    ctx = context_from_fit(fit_record(record, train))
+    _, shift, speed = fit_model(BASE, ctx).theta[:3]
+    ext = fit_model(model, ctx, theta0=[0.777, shift, speed, 2.3, 1.1, 0.055, 26.6, 0.057])
+    gap = model.design(ctx, dict(zip(BASE_PARAMS + model.params, ext.theta)), ext.loads_kN)[2]
+    assert np.any(gap != 0.0)
+    closed, deepest = _void_reach(ctx, model, ext)
+    assert not closed and ext.parameters["depth_mm"] < deepest < truth["z_void_mm"]
+    # a void the wheels close clearly (seed 1, 1.65 mm) keeps its depth
+    record, train, truth = hidden_cause_record("void_zone", seed=1)
+    ctx = context_from_fit(fit_record(record, train))
+    base = fit_model(BASE, ctx)
+    ext = fit_model(model, ctx, base_theta=base.theta[:3])
+    assert _void_reach(ctx, model, ext)[0]
+    assert ext.parameters["depth_mm"] == pytest.approx(truth["z_void_mm"], rel=0.3)
+
+
 def test_a_ringing_at_the_sleeper_passing_frequency_is_named_discrete_supports():
     # 30 m/s over sleepers 0.6 m apart pass at 50 Hz: a ringing there is the same signal
     sleepers = _finding("discrete_supports", -800.0, 0.5, parameters={"spacing_m": 0.6, "speed_m_s": 30.0})
@@ -585,6 +654,16 @@ def test_a_track_grid_ringing_is_not_taken_for_a_shallow_void():
     assert d.finding("void_zone").beats["track_grid_resonance"] > -10.0
     assert ring.parameters["frequency_hz"] == pytest.approx(truth["frequency_hz"], rel=0.25)
     assert ring.parameters["speed_m_s"] == pytest.approx(truth["speed_m_s"], rel=0.005)
+
+
+def test_the_table_script_refuses_sizes_that_its_causes_lack(capsys):
+    from trackid.diagnose_table import main
+    with pytest.raises(SystemExit):
+        main(["--causes", "void_zone,clean", "--sizes", "z_void_mm=5", "--cases", "1"])
+    assert "z_void_mm not a parameter of clean records" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["--causes", "void_zone", "--sizes", "z_void_mm", "--cases", "1"])
+    assert "'z_void_mm' is not NAME=VALUE" in capsys.readouterr().err
 
 
 def test_the_table_counts_each_cause_against_its_own_threshold():

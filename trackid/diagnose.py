@@ -175,7 +175,12 @@ class Context:
     start : dict
         Start values: ``L_m``, ``shift_s``, ``speed_m_s``, ``loads_kN`` (passage order);
         ``sensor_shift_s``, the time shift of the sensor's position (zero at x = 0) [s],
-        about which the shift is bounded.
+        about which the shift is bounded; ``passage``, the shift [s], speed
+        [m/s] and acceleration [m/s^2] of ``trackid fit``'s passage;
+        ``state_loads_kN``, the loads that set the contact states of a
+        load-dependent model's first pass: the fit's, at most the catalogue's
+        nominal ones (over a deep void the static line's loads come out two
+        or three times too large, and states set by them close every gap).
     span_s : tuple
         (first, last) axle passing time [s], for the drift polynomials.
     sampling_rate_hz : float
@@ -279,9 +284,13 @@ def context_from_fit(fit, *, channel=None, margin_m=ANALYSIS_MARGIN_M,
     axles = [by_index[int(i)] for i in p.axle_order]
     nominal = np.array([a.nominal_wheel_load_N * 1e-3 for a in axles])
     upper = np.where(np.isfinite(nominal), MAX_LOAD_TO_NOMINAL * nominal, np.inf)
+    # trackid fit's own kinematics, about the first axle's pass over the sensor
+    first = float(times[0] - p.t_ref_s)
+    loads = np.minimum([a.wheel_load_N * 1e-3 for a in axles], upper)
     start = {"L_m": c.summary.L_m, "shift_s": -t0 / v, "speed_m_s": v,
-             "sensor_shift_s": c.sensor_x_m / v,
-             "loads_kN": np.minimum([a.wheel_load_N * 1e-3 for a in axles], upper)}
+             "sensor_shift_s": c.sensor_x_m / v, "loads_kN": loads,
+             "state_loads_kN": np.fmin(loads, nominal),
+             "passage": (first, p.speed_m_s + p.acceleration_m_s2 * first, p.acceleration_m_s2)}
     quiet = quiet_samples(t, z, rel)
     noise, rho = noise_model(quiet, lag=step, fallback_m=noise_level(z))
     quiet_t, quiet_z = (np.concatenate(x) for x in zip(*quiet)) if quiet else (np.empty(0),) * 2
@@ -513,6 +522,10 @@ class Model:
     min_explained : float
         Least RMS the extension must explain for a finding, in noise levels
         (``MIN_EXPLAINED_TO_NOISE`` unless set lower from clean records).
+    kinematic_start : callable, optional
+        context -> list of whole starts but L, ``(shift_s, speed_m_s, *extra)``,
+        tried with each start of L besides the grid (whose kinematics are
+        the base fit's).
     """
 
     name: str
@@ -528,6 +541,7 @@ class Model:
     defining: str = None
     polish: int = 1
     min_explained: float = MIN_EXPLAINED_TO_NOISE
+    kinematic_start: Callable = None
 
     @property
     def n_params(self):
@@ -752,9 +766,14 @@ EXTENSIONS = {
     "zero_line_step": Model("zero_line_step", ("step_at",), _step_start, ((-np.inf, np.inf),),
                             _step_design, coefficients=("step_mm",),
                             min_explained=MIN_EXPLAINED_UNMATCHED),
+    # from a constant speed and from trackid fit's passage: where a slow train
+    # brakes hard the basins' timing moves by more than L and the fit from a
+    # constant speed ends in another minimum (1.35 m/s^2 at 15.5 m/s found
+    # as -0.12 m/s^2)
     "speed_change": Model("speed_change", ("acceleration_m_s2",), lambda ctx, fits: [[0.0]],
                           ((-MAX_ACCELERATION_M_S2, MAX_ACCELERATION_M_S2),), _base_design,
-                          min_explained=MIN_EXPLAINED_UNMATCHED),
+                          min_explained=MIN_EXPLAINED_UNMATCHED,
+                          kinematic_start=lambda ctx: [ctx.start["passage"]]),
     "foundation_damping": Model("foundation_damping", ("damping_MN_s_per_m2",),
                                 lambda ctx, fits: [[0.05], [0.3]], ((0.0, 5.0),), _damped_design),
     # the void named is one under the sensor, at least two sleeper bays long
@@ -908,16 +927,18 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
     else:
         base = [s["L_m"], s["shift_s"], s["speed_m_s"]]
     v = base[2]
+    kinematic = [] if model.kinematic_start is None or theta0 is not None else model.kinematic_start(ctx)
+    speeds = [v] + [k[1] for k in kinematic]
     # a static line fitted to a lagging (damped) record can take each axle for
     # its neighbour: the shift may move by one axle spacing
     hop = float(np.min(np.diff(ctx.offsets_m)[np.diff(ctx.offsets_m) > 0])) / v
     # the shift about the time the train takes to reach the sensor from x = 0
-    lo = np.array([0.25, s["sensor_shift_s"] - 0.05 - hop, 0.9 * v] + [b[0] for b in model.bounds])
-    hi = np.array([4.0, s["sensor_shift_s"] + 0.05 + hop, 1.1 * v] + [b[1] for b in model.bounds])
+    lo = np.array([0.25, s["sensor_shift_s"] - 0.05 - hop, 0.9 * min(speeds)] + [b[0] for b in model.bounds])
+    hi = np.array([4.0, s["sensor_shift_s"] + 0.05 + hop, 1.1 * max(speeds)] + [b[1] for b in model.bounds])
     free = np.ones(lo.size, bool)
     free[1:3] = model.kinematics
     shifts = [base[1]] + ([base[1] - hop, base[1] + hop] if base_theta is None and theta0 is None else [])
-    loads = s["loads_kN"]
+    loads = s["state_loads_kN"]
     # the L of the models this one contains, so that it starts where they ended
     nested_L = tuple(fits[c].parameters["L_m"] for c in model.nests if c in fits)
     x = None
@@ -932,9 +953,10 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
         elif theta0 is not None:
             starts = [np.clip(np.asarray(theta0, float), lo, hi)]
         else:
+            Ls = (base[0],) + model.L_starts_m + nested_L
             starts = [np.clip(np.array([L, shift] + base[2:] + list(e), float), lo, hi)
-                      for L in (base[0],) + model.L_starts_m + nested_L for shift in shifts
-                      for e in model.start(ctx, fits)]
+                      for L in Ls for shift in shifts for e in model.start(ctx, fits)]
+            starts += [np.clip(np.array([L, *k], float), lo, hi) for L in Ls for k in kinematic]
         if len(starts) > 1:   # a coarse grid of the extra parameters picks the starts
             cost = [float(np.sum(_evaluate(model, ctx, z, loads)[0] ** 2)) for z in starts]
             starts = [starts[i] for i in polished_starts(cost, [z[0] for z in starts], model.polish)]
@@ -1553,12 +1575,29 @@ def _compare_nested(ctx, outer, inner, fits, found, record):
 
 
 def _void_reach(ctx, model, ext):
-    """Whether any wheel closes the void's gap in the fitted model (its gap term
-    is not zero), and the deepest static deflection at the sensor there [mm]
-    (the loads' lines and the gap term; without the offset and the ringing)."""
-    th = dict(zip(BASE_PARAMS + model.params, ext.theta))
-    A, _, gap = model.design(ctx, th, ext.loads_kN)
-    return bool(np.any(gap != 0.0)), float(np.max(A @ ext.loads_kN + gap))
+    """Whether the wheels close the void's gap in the fitted model, and the
+    deepest static deflection at the sensor there [mm] (the loads' lines and
+    the gap term; without the offset and the ringing).
+
+    The gap is closed where some wheel closes it (the gap term is not zero)
+    and the fit beats the same parameters with the gap left open (the depth
+    at its bound, loads refitted) by ``MIN_DELTA_BIC``; else the record tells
+    only that the void is deeper than the open gap's deepest deflection (a
+    fit that touches the bottom by a hair is no measured depth: void seed 24,
+    3.8 mm deep, was fitted 2.28 +- 0.02 mm deep, 0.2 % below the open gap's
+    RMS).
+    """
+    names = BASE_PARAMS + model.params
+    A, _, gap = model.design(ctx, dict(zip(names, ext.theta)), ext.loads_kN)
+    closed, deepest = bool(np.any(gap != 0.0)), float(np.max(A @ ext.loads_kN + gap))
+    if closed:
+        theta = ext.theta.copy()
+        theta[names.index("depth_mm")] = model.bounds[model.params.index("depth_mm")][1]
+        r_open, loads, _, _ = _evaluate(model, ctx, theta, ext.loads_kN)
+        if delta_bic(r_open, ctx.z_mm - ext.prediction_mm, 0, ctx.noise_rho) > -MIN_DELTA_BIC:
+            A, _, gap = model.design(ctx, dict(zip(names, theta)), loads)
+            return False, float(np.max(A @ loads + gap))
+    return closed, deepest
 
 
 def _reported(ctx, model, ext):
@@ -1571,9 +1610,9 @@ def _reported(ctx, model, ext):
         closed, deepest = _void_reach(ctx, model, ext)
         if not closed:
             out["z_void_lower_bound_mm"] = deepest
-            notes = ("the wheels never close the gap in the fitted model: the depth is not identified, "
-                     "only that it exceeds the deepest static deflection at the sensor, "
-                     "z_void_lower_bound_mm",)
+            notes = ("the wheels never close the gap in the fitted model, or closing it explains no "
+                     "more than leaving it open: the depth is not identified, only that it exceeds "
+                     "the deepest static deflection at the sensor, z_void_lower_bound_mm",)
     if model.name == "zero_line_step":
         out["step_time_s"] = passage_time_s(ctx, out.pop("step_at"))
     out["L_m"], out["speed_m_s"] = ext.parameters["L_m"], ext.parameters["speed_m_s"]
