@@ -508,7 +508,7 @@ def test_a_void_deeper_than_the_generators_range_is_named():
     # the static line's loads come out at the 1.5-times-nominal bound, and
     # contact states set by them closed every start's gap; the fit went to
     # depth 0 and the verdict was sensor_base_motion. The first pass's states
-    # now use loads of at most the nominal ones.
+    # now use the nominal loads where the fit's sit at their bound.
     record, train, truth = hidden_cause_record("void_zone", seed=304,
                                                sizes={"z_void_mm": 4.9, "length_m": 2.1})
     d = diagnose(fit_record(record, train), holdout=False)

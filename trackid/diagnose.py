@@ -178,9 +178,10 @@ class Context:
         about which the shift is bounded; ``passage``, the shift [s], speed
         [m/s] and acceleration [m/s^2] of ``trackid fit``'s passage;
         ``state_loads_kN``, the loads that set the contact states of a
-        load-dependent model's first pass: the fit's, at most the catalogue's
-        nominal ones (over a deep void the static line's loads come out two
-        or three times too large, and states set by them close every gap).
+        load-dependent model's first pass: the fit's, and the catalogue's
+        nominal ones where the fit's are held at their bound (over a deep
+        void the static line's loads come out two or three times too large,
+        and states set by them close every gap).
     span_s : tuple
         (first, last) axle passing time [s], for the drift polynomials.
     sampling_rate_hz : float
@@ -289,7 +290,7 @@ def context_from_fit(fit, *, channel=None, margin_m=ANALYSIS_MARGIN_M,
     loads = np.minimum([a.wheel_load_N * 1e-3 for a in axles], upper)
     start = {"L_m": c.summary.L_m, "shift_s": -t0 / v, "speed_m_s": v,
              "sensor_shift_s": c.sensor_x_m / v, "loads_kN": loads,
-             "state_loads_kN": np.fmin(loads, nominal),
+             "state_loads_kN": np.where(loads >= upper, nominal, loads),
              "passage": (first, p.speed_m_s + p.acceleration_m_s2 * first, p.acceleration_m_s2)}
     quiet = quiet_samples(t, z, rel)
     noise, rho = noise_model(quiet, lag=step, fallback_m=noise_level(z))
