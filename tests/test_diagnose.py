@@ -666,6 +666,15 @@ def test_the_table_script_refuses_sizes_that_its_causes_lack(capsys):
     assert "'z_void_mm' is not NAME=VALUE" in capsys.readouterr().err
 
 
+def test_the_table_leaves_out_sizes_a_train_cannot_take():
+    from trackid.diagnose_table import run_case, summarise
+    # braking at 2.5 m/s^2 from 15.6 m/s the train stops inside the passage
+    case = run_case("speed_change", 307, "5um", {"acceleration_m_s2": -2.5})
+    assert case["verdict"] == "not generated" and "at rest" in case["error"]
+    table = summarise([case])
+    assert "Not generated (left out): 1 cases" in table and "| speed_change |" not in table
+
+
 def test_the_table_counts_each_cause_against_its_own_threshold():
     from trackid.diagnose_table import below_noise, summarise
 

@@ -47,11 +47,15 @@ MAIN_PARAMETER = {
 def run_case(cause, seed, noise, sizes=None):
     """Diagnose one generated record (``sizes`` as for :func:`hidden_cause_record`); a dict for the log."""
     t0 = time.perf_counter()
-    rec, train, truth = hidden_cause_record(cause, seed=seed, noise=noise, sizes=sizes)
-    t1 = time.perf_counter()
-    out = {"cause": cause, "seed": seed, "noise": noise, "truth": truth, "simulate_s": t1 - t0}
+    out = {"cause": cause, "seed": seed, "noise": noise}
     if sizes:
         out["sizes"] = sizes
+    try:
+        rec, train, truth = hidden_cause_record(cause, seed=seed, noise=noise, sizes=sizes)
+    except ValueError as e:     # sizes the seed's train cannot take (it stops before the sensor)
+        out.update(verdict="not generated", error=str(e))
+        return out
+    out.update(truth=truth, simulate_s=time.perf_counter() - t0)
     try:
         d = diagnose(fit_record(rec, train))
     except Exception as e:          # a refused record is a wrong verdict, logged
@@ -69,7 +73,8 @@ def run_case(cause, seed, noise, sizes=None):
 
 
 def is_lower_bound(case):
-    """The void's depth came out as a lower bound only (the wheels never close the gap)."""
+    """The void's depth came out as a lower bound only (the wheels never close the gap,
+    or closing it explains no more than leaving it open)."""
     return case["verdict"] == case["cause"] == "void_zone" and "z_void_lower_bound_mm" in case["found"]
 
 
@@ -112,6 +117,8 @@ def summarise(cases):
     rows = ["| hidden cause | noise | cases | correct verdict | median parameter error | "
             "truth within 2 SE | most frequent wrong verdict | effect below the threshold |",
             "|---|---|---|---|---|---|---|---|"]
+    skipped = [c for c in cases if c["verdict"] == "not generated"]
+    cases = [c for c in cases if c["verdict"] != "not generated"]
     for noise in NOISE_LEVELS:
         for cause in HIDDEN:
             sel = [c for c in cases if c["cause"] == cause and c["noise"] == noise]
@@ -135,7 +142,8 @@ def summarise(cases):
         if bounds:
             excess = np.array([c["found"]["z_void_lower_bound_mm"] - c["truth"]["z_void_mm"] for c in bounds])
             rows.append(f"\nvoid_zone at {noise}: in {len(bounds)} correct verdicts the wheels never close "
-                        f"the gap in the fitted model and the depth is reported as a lower bound "
+                        f"the gap in the fitted model (or close it by a hair) and the depth is "
+                        f"reported as a lower bound "
                         f"(left out of the parameter error); the bound held in {np.sum(excess <= 0)}"
                         + (f", the others exceed the depth by {excess.max():.2f} mm at most"
                            if excess.max() > 0 else "") + ".")
@@ -143,6 +151,8 @@ def summarise(cases):
     if cost:
         rows.append(f"\nDiagnosis cost per record: median {np.median(cost):.1f} s, "
                     f"90th percentile {np.percentile(cost, 90):.1f} s.")
+    if skipped:
+        rows.append(f"\nNot generated (left out): {len(skipped)} cases, e.g. {skipped[0]['error']}")
     return "\n".join(rows)
 
 
