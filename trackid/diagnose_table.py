@@ -53,6 +53,8 @@ def run_case(cause, seed, noise, sizes=None):
     try:
         rec, train, truth = hidden_cause_record(cause, seed=seed, noise=noise, sizes=sizes)
     except ValueError as e:     # sizes the seed's train cannot take (it stops before the sensor)
+        if not sizes:
+            raise
         out.update(verdict="not generated", error=str(e))
         return out
     out.update(truth=truth, simulate_s=time.perf_counter() - t0)
