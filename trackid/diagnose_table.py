@@ -26,7 +26,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from .diagnose import EXTENSIONS, diagnose, explained_threshold_mm, is_candidate, rms_beyond
-from .hidden import HIDDEN, NOISE_LEVELS, SIZES, hidden_cause_record
+from .hidden import HIDDEN, NOISE_LEVELS, hidden_cause_record, size_names
 from .identify import fit_record
 
 #: The parameter compared with the truth per cause: (reported name, truth name, scale).
@@ -170,8 +170,8 @@ def parse_sizes(ap, text, causes):
         if not sep:
             ap.error(f"--sizes: {item!r} is not NAME=VALUE with a number")
     for cause in causes:
-        allowed = {"speed_m_s", "L_m", *SIZES.get(cause, ())}
-        unknown = sorted(set(sizes) - allowed)
+        allowed = size_names(cause)
+        unknown = sorted(set(sizes) - set(allowed))
         if unknown:
             ap.error(f"--sizes: {', '.join(unknown)} not a parameter of {cause} records; "
                      f"expected some of {', '.join(sorted(allowed))}")

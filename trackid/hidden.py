@@ -97,6 +97,12 @@ SIZES = {"foundation_damping": ("damping_MN_s_per_m2",),
          "zero_line_step": ("step_mm",)}
 
 
+def size_names(cause):
+    """The names that ``hidden_cause_record(cause, sizes=...)`` takes:
+    ``speed_m_s``, ``L_m`` and the cause's ``SIZES``."""
+    return ("speed_m_s", "L_m", *SIZES.get(cause, ()))
+
+
 def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=None):
     """Simulate one passage with ``cause`` hidden in it.
 
@@ -126,10 +132,10 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
     if cause not in HIDDEN:
         raise ValueError(f"cause must be one of {HIDDEN}, got {cause!r}")
     sizes = dict(sizes or {})
-    unknown = set(sizes) - {"speed_m_s", "L_m", *SIZES.get(cause, ())}
+    unknown = set(sizes) - set(size_names(cause))
     if unknown:
         raise ValueError(f"sizes {sorted(unknown)} are not parameters of {cause!r} records; "
-                         f"expected some of {['speed_m_s', 'L_m', *SIZES.get(cause, ())]}")
+                         f"expected some of {list(size_names(cause))}")
 
     def given(name, drawn, scale=1.0):
         # the drawn value [SI], or the given one (in the units of truth[name] = value * scale)
