@@ -26,7 +26,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from .diagnose import EXTENSIONS, diagnose, explained_threshold_mm, is_candidate, rms_beyond
-from .hidden import HIDDEN, NOISE_LEVELS, hidden_cause_record, size_names
+from .hidden import HIDDEN, NOISE_LEVELS, expected_verdict, hidden_cause_record, size_names
 from .identify import fit_record
 
 #: The parameter compared with the truth per cause: (reported name, truth name, scale).
@@ -63,7 +63,7 @@ def run_case(cause, seed, noise, sizes=None):
     except Exception as e:          # a refused record is a wrong verdict, logged
         out.update(verdict="error", error=f"{type(e).__name__}: {e}")
         return out
-    f = d.finding(cause) if cause != "clean" else None
+    f = d.finding(expected_verdict(cause)) if cause != "clean" else None
     out.update(verdict=d.verdict, diagnose_s=d.seconds, noise_mm=d.noise_mm,
                base_rms_mm=(d.base_as_read or d.base).rms_mm,
                found=f.parameters if f else {}, found_se=f.se if f else {},
@@ -77,15 +77,17 @@ def run_case(cause, seed, noise, sizes=None):
 def is_lower_bound(case):
     """The void's depth came out as a lower bound only (the wheels never close the gap,
     or closing it explains no more than leaving it open)."""
-    return case["verdict"] == case["cause"] == "void_zone" and "z_void_lower_bound_mm" in case["found"]
+    return (case["verdict"] == expected_verdict(case["cause"]) == "void_zone"
+            and "z_void_lower_bound_mm" in case["found"])
 
 
 def main_parameter(case):
     """(found, truth, reported standard error) of the cause's main parameter,
     in the truth's terms; None where the verdict is wrong or the depth is a
     lower bound. The standard error is NaN where the log has none."""
-    spec = MAIN_PARAMETER.get(case["cause"])
-    if spec is None or case["verdict"] != case["cause"] or is_lower_bound(case):
+    want = expected_verdict(case["cause"])
+    spec = MAIN_PARAMETER.get(want)
+    if spec is None or case["verdict"] != want or is_lower_bound(case):
         return None
     name, truth_name, scale = spec
     se = case.get("found_se", {}).get(name)
@@ -108,10 +110,11 @@ def within_two_se(case):
 def below_noise(case):
     """The record's effect, sqrt(base rms^2 - noise^2), is under the noise
     levels its cause's extension must explain (``Model.min_explained``)."""
-    if "base_rms_mm" not in case or case["cause"] not in EXTENSIONS:
+    want = expected_verdict(case["cause"])
+    if "base_rms_mm" not in case or want not in EXTENSIONS:
         return False
     effect = rms_beyond(case["base_rms_mm"], case["noise_mm"])
-    return effect < explained_threshold_mm(case["cause"], case["noise_mm"])
+    return effect < explained_threshold_mm(want, case["noise_mm"])
 
 
 def summarise(cases):
@@ -126,7 +129,7 @@ def summarise(cases):
             sel = [c for c in cases if c["cause"] == cause and c["noise"] == noise]
             if not sel:
                 continue
-            want = "none" if cause == "clean" else cause
+            want = expected_verdict(cause)
             ok = sum(c["verdict"] == want for c in sel)
             errs = [e for e in map(relative_error, sel) if e is not None]
             wrong = [c["verdict"] for c in sel if c["verdict"] != want]
@@ -135,15 +138,18 @@ def summarise(cases):
             err = f"{100 * np.median(errs):.0f} %" if errs else "-"
             covered = [w for w in map(within_two_se, sel) if w is not None]
             cover = f"{sum(covered)}/{len(covered)}" if covered else "-"
-            label = "clean (false discoveries)" if cause == "clean" else cause
+            label = {"clean": "clean (false discoveries)"}.get(cause, cause if want == cause
+                                                                else f"{cause} ({want})")
             hidden = "-" if cause == "clean" else str(sum(map(below_noise, sel)))
             rows.append(f"| {label} | {noise} | {len(sel)} | {ok}/{len(sel)} "
                         f"({100 * ok / len(sel):.0f} %) | {err} | {cover} | {common} | {hidden} |")
-    for noise in NOISE_LEVELS:
-        bounds = [c for c in cases if c["noise"] == noise and is_lower_bound(c)]
-        if bounds:
+    for cause in HIDDEN:
+        for noise in NOISE_LEVELS:
+            bounds = [c for c in cases if c["cause"] == cause and c["noise"] == noise and is_lower_bound(c)]
+            if not bounds:
+                continue
             excess = np.array([c["found"]["z_void_lower_bound_mm"] - c["truth"]["z_void_mm"] for c in bounds])
-            rows.append(f"\nvoid_zone at {noise}: in {len(bounds)} correct verdicts the wheels never close "
+            rows.append(f"\n{cause} at {noise}: in {len(bounds)} correct verdicts the wheels never close "
                         f"the gap in the fitted model (or close it by a hair) and the depth is "
                         f"reported as a lower bound "
                         f"(left out of the parameter error); the bound held in {np.sum(excess <= 0)}"

@@ -16,6 +16,13 @@ reveals) unless the hidden cause is ``foundation_damping``. The causes:
     0.1-0.6 MN s/m^2 at 25-45 m/s.
 ``void_zone``
     0.5-4 mm deep, 1.2-4 m long, centred within 0.5 m of the sensor.
+``hanging_sleepers``
+    a void as the two-layer track has it (seeds/001): 2-5 consecutive
+    sleepers, the sensor over one of them, hang from the rail above a gap of
+    0.5-4 mm in the ballast; pads and ballast as for ``discrete_supports``.
+    The verdict to give is ``void_zone``, with the gap as its depth: the
+    diagnosis' void is the one-beam line's (Eq. 1), so this row tests it on
+    a model other than its own.
 ``nonlinear_foundation``
     a heavy vehicle and a light one (0.25-0.7 of its loads: an empty and a
     loaded wagon, a coach behind a locomotive) on a foundation that stiffens
@@ -80,9 +87,11 @@ from .synth import NOISE_LEVELS, with_lvdt_noise
 from .trains import Train, catalogue, load_train
 
 #: Causes the generator can hide ("clean" hides none).
-HIDDEN = ("clean", "foundation_damping", "void_zone", "nonlinear_foundation",
+HIDDEN = ("clean", "foundation_damping", "void_zone", "hanging_sleepers", "nonlinear_foundation",
           "sensor_base_motion", "speed_change", "baseline_drift", "discrete_supports",
           "track_grid_resonance", "zero_line_step")
+#: The verdict a record of each hidden cause should get, where it is not the cause's name.
+VERDICTS = {"clean": "none", "hanging_sleepers": "void_zone"}
 SAMPLING_RATE_HZ = 2400.0
 #: Unsprung mass per wheel of the simulated vehicles [kg] (Table 1 of seeds/000).
 UNSPRUNG_MASS_KG = TRACK_PARAMETERS["paper-table1"]["unsprung_mass"]
@@ -91,10 +100,16 @@ UNSPRUNG_MASS_KG = TRACK_PARAMETERS["paper-table1"]["unsprung_mass"]
 #: cause, besides ``speed_m_s`` and ``L_m``.
 SIZES = {"foundation_damping": ("damping_MN_s_per_m2",),
          "void_zone": ("z_void_mm", "length_m", "centre_m"),
+         "hanging_sleepers": ("z_void_mm", "sleepers_hanging"),
          "nonlinear_foundation": ("stiffening_ratio",),
          "speed_change": ("acceleration_m_s2",),
          "baseline_drift": ("drift_across_passage_mm",),
          "zero_line_step": ("step_mm",)}
+
+
+def expected_verdict(cause):
+    """The verdict of ``trackid diagnose`` that names what a ``cause`` record hides."""
+    return VERDICTS.get(cause, cause)
 
 
 def size_names(cause):
@@ -168,6 +183,20 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
         track = OneBeamTrack.from_parameters(p, void_depth=void_zone(
             start_m=centre - length / 2, end_m=centre + length / 2, depth_m=depth))
         truth.update(z_void_mm=depth * 1e3, length_m=length, centre_m=centre)
+    elif cause == "hanging_sleepers":
+        a, kp, kb, cp = sleeper_supports(rng, p["foundation_modulus"], pad_rng)
+        x0 = rng.uniform(0.0, a)
+        n = int(given("sleepers_hanging", rng.integers(2, 6)))
+        depth = given("z_void_mm", rng.uniform(0.5e-3, 4e-3), 1e3)
+        # the sleeper nearest the sensor and up to n - 1 before it hang
+        first = x0 + a * (np.round(-x0 / a) - rng.integers(0, n))
+        gap = void_zone(start_m=first - a / 2, end_m=first + (n - 0.5) * a, depth_m=depth)
+        track = DiscreteSupportTrack.from_parameters(
+            DISCRETE_TRACK_PARAMETERS, sleeper_spacing=a, pad_stiffness=kp, pad_damping=cp,
+            ballast_stiffness=kb, ballast_damping=p["foundation_damping"] * a, sleeper_x0_m=x0,
+            sleeper_gap=gap)
+        truth.update(z_void_mm=depth * 1e3, sleepers_hanging=n, length_m=n * a,
+                     centre_m=float(first + (n - 1) * a / 2), spacing_m=a, L_m=track.characteristic_length_m())
     elif cause == "nonlinear_foundation":
         # a heavy and a light vehicle (loaded and empty wagon, locomotive and coach)
         # on ballast that stiffens once seated: the extra modulus engages at a
