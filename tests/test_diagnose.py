@@ -508,6 +508,27 @@ def test_hanging_sleepers_are_named_a_void_zone_with_their_gap():
     assert f.parameters["length_m"] == pytest.approx(truth["length_m"], rel=0.25)
 
 
+def test_the_series_damping_of_pad_and_ballast_is_the_impedance_at_low_frequency():
+    from trackid.hidden import series_damping
+    kp, cp, kb, cb = 150e6, 60e3, 60e6, 250e3
+    w = 2 * np.pi * 0.5          # rad/s, far below the pad's and the ballast's corners
+    z = 1.0 / (1.0 / (kp + 1j * w * cp) + 1.0 / (kb + 1j * w * cb))
+    assert series_damping(kp, cp, kb, cb) == pytest.approx(z.imag / w, rel=1e-4)
+    # a rigid ballast leaves the pad's dashpot, a rigid pad the ballast's
+    assert series_damping(kp, cp, 1e15, cb) == pytest.approx(cp, rel=1e-6)
+    assert series_damping(1e15, cp, kb, cb) == pytest.approx(cb, rel=1e-6)
+
+
+def test_damped_ballast_is_named_foundation_damping_at_the_rail_s_damping():
+    # the two-layer track with 0.25 MN s/m^2 in the ballast under sleepers
+    # 0.62 m apart, in series with damped pads: the rail feels 0.19 MN s/m^2
+    d, truth = diagnosed("ballast_damping", 1)
+    assert d.verdict == "foundation_damping"
+    assert truth["damping_MN_s_per_m2"] < 0.8 * truth["ballast_damping_MN_s_per_m2"]
+    assert d.finding("foundation_damping").parameters["damping_MN_s_per_m2"] == pytest.approx(
+        truth["damping_MN_s_per_m2"], rel=0.1)
+
+
 def test_the_refined_starts_include_the_best_of_each_start_of_L():
     from trackid.diagnose import polished_starts
     # costs of six grid points at three starts of L

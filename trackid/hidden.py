@@ -14,6 +14,12 @@ reveals) unless the hidden cause is ``foundation_damping``. The causes:
 
 ``foundation_damping``
     0.1-0.6 MN s/m^2 at 25-45 m/s.
+``ballast_damping``
+    the foundation's damping as the two-layer track has it: a dashpot of
+    0.1-0.6 MN s/m^2 times a in the ballast under each sleeper, in series
+    with the damped pad, at 25-45 m/s; pads and ballast as for
+    ``discrete_supports``. The verdict to give is ``foundation_damping``,
+    with the damping the rail feels at low frequency (:func:`series_damping`).
 ``void_zone``
     0.5-4 mm deep, 1.2-4 m long, centred within 0.5 m of the sensor.
 ``hanging_sleepers``
@@ -87,11 +93,11 @@ from .synth import NOISE_LEVELS, with_lvdt_noise
 from .trains import Train, catalogue, load_train
 
 #: Causes the generator can hide ("clean" hides none).
-HIDDEN = ("clean", "foundation_damping", "void_zone", "hanging_sleepers", "nonlinear_foundation",
+HIDDEN = ("clean", "foundation_damping", "ballast_damping", "void_zone", "hanging_sleepers", "nonlinear_foundation",
           "sensor_base_motion", "speed_change", "baseline_drift", "discrete_supports",
           "track_grid_resonance", "zero_line_step")
 #: The verdict a record of each hidden cause should get, where it is not the cause's name.
-VERDICTS = {"clean": "none", "hanging_sleepers": "void_zone"}
+VERDICTS = {"clean": "none", "ballast_damping": "foundation_damping", "hanging_sleepers": "void_zone"}
 SAMPLING_RATE_HZ = 2400.0
 #: Unsprung mass per wheel of the simulated vehicles [kg] (Table 1 of seeds/000).
 UNSPRUNG_MASS_KG = TRACK_PARAMETERS["paper-table1"]["unsprung_mass"]
@@ -99,6 +105,7 @@ UNSPRUNG_MASS_KG = TRACK_PARAMETERS["paper-table1"]["unsprung_mass"]
 #: The hidden parameters that ``hidden_cause_record(sizes=...)`` sets, per
 #: cause, besides ``speed_m_s`` and ``L_m``.
 SIZES = {"foundation_damping": ("damping_MN_s_per_m2",),
+         "ballast_damping": ("ballast_damping_MN_s_per_m2",),
          "void_zone": ("z_void_mm", "length_m", "centre_m"),
          "hanging_sleepers": ("z_void_mm", "sleepers_hanging"),
          "nonlinear_foundation": ("stiffening_ratio",),
@@ -183,6 +190,15 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
         track = OneBeamTrack.from_parameters(p, void_depth=void_zone(
             start_m=centre - length / 2, end_m=centre + length / 2, depth_m=depth))
         truth.update(z_void_mm=depth * 1e3, length_m=length, centre_m=centre)
+    elif cause == "ballast_damping":
+        a, kp, kb, cp = sleeper_supports(rng, p["foundation_modulus"], pad_rng)
+        eta = given("ballast_damping_MN_s_per_m2", rng.uniform(0.1e6, 0.6e6), 1e-6)
+        speed = truth["speed_m_s"] = given("speed_m_s", rng.uniform(25.0, 45.0))
+        track = DiscreteSupportTrack.from_parameters(
+            DISCRETE_TRACK_PARAMETERS, sleeper_spacing=a, pad_stiffness=kp, pad_damping=cp,
+            ballast_stiffness=kb, ballast_damping=eta * a, sleeper_x0_m=rng.uniform(0.0, a))
+        truth.update(ballast_damping_MN_s_per_m2=eta * 1e-6, spacing_m=a, L_m=track.characteristic_length_m(),
+                     damping_MN_s_per_m2=series_damping(kp, cp, kb, eta * a) / a * 1e-6)
     elif cause == "hanging_sleepers":
         a, kp, kb, cp = sleeper_supports(rng, p["foundation_modulus"], pad_rng)
         x0 = rng.uniform(0.0, a)
@@ -307,6 +323,25 @@ def sleeper_supports(rng, foundation_modulus, pad_rng):
     k_series = foundation_modulus * a
     kp = max(rng.uniform(60e6, 300e6), 1.5 * k_series)
     return a, kp, 1.0 / (1.0 / k_series - 1.0 / kp), pad_rng.uniform(40e3, 100e3)
+
+
+def series_damping(pad_stiffness, pad_damping, ballast_stiffness, ballast_damping):
+    """Damping of a damped pad in series with damped ballast, at low frequency [N s/m].
+
+    1/Z = 1/(k_p + i w c_p) + 1/(k_b + i w c_b) is, to first order in w,
+    k + i w c with k = k_p k_b / (k_p + k_b) and
+    c = (c_p k_b^2 + c_b k_p^2) / (k_p + k_b)^2: each dashpot counts by the
+    square of the other spring's share of the pair (the sleeper's inertia
+    neglected: its bounce on the ballast, about 100 Hz, lies far above a
+    passage's frequencies).
+
+    Parameters
+    ----------
+    pad_stiffness, pad_damping, ballast_stiffness, ballast_damping : float
+        Per rail seat [N/m], [N s/m].
+    """
+    kp, kb = pad_stiffness, ballast_stiffness
+    return (pad_damping * kb ** 2 + ballast_damping * kp ** 2) / (kp + kb) ** 2
 
 
 def track_grid(rng, foundation_modulus, pad_rng):
