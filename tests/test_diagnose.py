@@ -749,7 +749,7 @@ def test_the_table_counts_each_cause_against_its_own_threshold():
              # hanging sleepers are to be named void_zone, the gap its depth
              case("hanging_sleepers", "void_zone", 1.0, {"z_void_mm": 1.8}, {"z_void_mm": 2.0},
                   {"z_void_mm": 0.05}),
-             case("hanging_sleepers", "hanging_sleepers", 1.0),
+             case("hanging_sleepers", "discrete_supports", 1.0),
              case("hanging_sleepers", "void_zone", 1.0, {"z_void_mm": 9.0, "z_void_lower_bound_mm": 1.5},
                   {"z_void_mm": 2.0})]
     rows = summarise(cases).splitlines()
@@ -760,6 +760,11 @@ def test_the_table_counts_each_cause_against_its_own_threshold():
     # 0.002 mm off: within 2 SE of 0.0012 mm, not of 0.0008 mm
     assert "| baseline_drift | 5um | 2 | 2/2 (100 %) | 10 % | 1/2 | - | 0 |" in rows
     # the void's threshold (0.2) and its lower bound, in the hanging sleepers' own line
-    assert ("| hanging_sleepers (void_zone) | 5um | 3 | 2/3 (67 %) | 10 % | 0/1 | hanging_sleepers | 0 |"
+    assert ("| hanging_sleepers (void_zone) | 5um | 3 | 2/3 (67 %) | 10 % | 0/1 | discrete_supports | 0 |"
             in rows)
+    assert not any("list void_zone" in r for r in rows)
+    cases[-2]["findings"] = {"void_zone": {"candidate": True}}
+    rows = summarise(cases).splitlines()
+    assert ("hanging_sleepers at 5um: 1 of the other verdicts (discrete_supports) list void_zone "
+            "among their candidate findings." in rows)
     assert any(r.startswith("hanging_sleepers at 5um: in 1 correct verdicts") for r in rows)

@@ -81,6 +81,15 @@ def is_lower_bound(case):
             and "z_void_lower_bound_mm" in case["found"])
 
 
+def is_listed_beside(case):
+    """The verdict is another cause's, yet the finding of the one hidden is a
+    candidate (:func:`trackid.diagnose.is_candidate`): a record that shows two
+    effects (the two-layer track's sleepers beside its damping) names the larger."""
+    want = expected_verdict(case["cause"])
+    found = case.get("findings", {}).get(want)
+    return case["verdict"] not in (want, "not generated") and bool(found and found["candidate"])
+
+
 def main_parameter(case):
     """(found, truth, reported standard error) of the cause's main parameter,
     in the truth's terms; None where the verdict is wrong or the depth is a
@@ -143,6 +152,15 @@ def summarise(cases):
             hidden = "-" if cause == "clean" else str(sum(map(below_noise, sel)))
             rows.append(f"| {label} | {noise} | {len(sel)} | {ok}/{len(sel)} "
                         f"({100 * ok / len(sel):.0f} %) | {err} | {cover} | {common} | {hidden} |")
+    for cause in HIDDEN:
+        for noise in NOISE_LEVELS:
+            listed = [c for c in cases if c["cause"] == cause and c["noise"] == noise
+                      and is_listed_beside(c)]
+            if listed:
+                verdicts = sorted({c["verdict"] for c in listed})
+                rows.append(f"\n{cause} at {noise}: {len(listed)} of the other verdicts "
+                            f"({', '.join(verdicts)}) list {expected_verdict(cause)} "
+                            "among their candidate findings.")
     for cause in HIDDEN:
         for noise in NOISE_LEVELS:
             bounds = [c for c in cases if c["cause"] == cause and c["noise"] == noise and is_lower_bound(c)]
