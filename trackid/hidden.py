@@ -20,6 +20,9 @@ reveals) unless the hidden cause is ``foundation_damping``. The causes:
     with the damped pad, at 25-45 m/s; pads and ballast as for
     ``discrete_supports``. The verdict to give is ``foundation_damping``,
     with the damping the rail feels at low frequency (:func:`series_damping`).
+    The record shows the sleepers' ripple too (the effect that
+    ``discrete_supports`` hides): where that is the larger, the verdict names
+    it and the damping is a second finding.
 ``void_zone``
     0.5-4 mm deep, 1.2-4 m long, centred within 0.5 m of the sensor.
 ``hanging_sleepers``
