@@ -601,6 +601,24 @@ def test_sizes_beyond_the_drawn_ranges_change_only_what_they_name():
         hidden_cause_record("clean", seed=1, sizes={"z_void_mm": 3.0})
 
 
+def test_a_longer_train_changes_only_the_train():
+    from trackid.hidden import leading_vehicles
+    short = hidden_cause_record("clean", seed=101, noise=QUIET)       # an RBDe560's first two
+    whole = hidden_cause_record("clean", seed=101, noise=QUIET, sizes={"vehicles": 99})
+    assert short[1].n_axles == 8 and whole[1].n_axles == 12
+    assert whole[2]["train"] == "RBDe560-3"
+    assert {k: v for k, v in whole[2].items() if k != "train"} == \
+        {k: v for k, v in short[2].items() if k != "train"}
+    # the same passage of the first two vehicles: until the third comes near
+    # the sensor the two records are one, then it bends the rail
+    z_short, z = short[0].channels["deflection"], whole[0].channels["deflection"]
+    half = z_short.size // 2
+    assert np.array_equal(z[:half], z_short[:half])
+    assert np.abs(z[:z_short.size] - z_short).max() > 0.3e-3
+    with pytest.raises(ValueError, match="at least one vehicle"):
+        leading_vehicles(short[1], 0)
+
+
 def test_a_void_fit_that_touches_the_bottom_by_a_hair_gives_a_lower_bound():
     from trackid.diagnose import BASE, BASE_PARAMS, EXTENSIONS, _void_reach, context_from_fit, fit_model
     # seed 24: 3.8 mm under 1.3 m at 40 m/s; refined from 2.3 mm the fit

@@ -10,7 +10,7 @@ from trackid.dynamics import OneBeamTrack, void_zone
 from trackid.dynamics.discrete import (DISCRETE_TRACK_PARAMETERS, DiscreteSupportTrack,
                                        StiffeningFoundationTrack, sleeper_forces_static)
 from trackid.dynamics.integrate import static_deflection
-from trackid.params import TRACK_PARAMETERS
+from trackid.params import EI_UIC60 as EI, TRACK_PARAMETERS
 
 P = DISCRETE_TRACK_PARAMETERS
 
@@ -143,3 +143,54 @@ def test_pad_dashpots_step_as_the_exact_solution_of_the_linear_track():
     peak = np.abs(exact).max()
     assert np.abs(response[150e3] - exact).max() < 3e-3 * peak
     assert np.abs(response[0.0] - exact).max() > 5e-2 * peak
+
+
+def whole_train_relative_m(n_axles=56, spacing_m=6.5, speed_m_s=30.0, rate_hz=1200.0):
+    """Sensor minus axle position (n, n_axles) [m] of a long train passing at constant speed."""
+    offsets = spacing_m * np.arange(n_axles)
+    s = np.arange(-20.0, offsets[-1] + 20.0, speed_m_s / rate_hz)
+    return offsets[None, :] - s[:, None]
+
+
+@pytest.mark.parametrize("kind", ["void", "stiffening"])
+def test_the_support_change_of_a_long_train_needs_only_the_axles_near_the_zone(kind, monkeypatch):
+    # 56 axles: each sample gathers the few within REACH * L of the zone; with
+    # every axle gathered (REACH infinite) the columns are the same
+    import trackid.diagnose as diagnose
+    from trackid.diagnose import bilinear_support_columns
+    rel = whole_train_relative_m()
+    loads = np.random.default_rng(3).uniform(60.0, 110.0, rel.shape[1])
+    kw = (dict(depth_m=1.5e-3, start_m=-1.2, end_m=1.6) if kind == "void"
+          else dict(depth_m=0.4e-3, start_m=-2.5, end_m=2.5, below=0.0, above=1.5, spacing_m=0.25))
+    near = bilinear_support_columns(rel, 0.75, EI, loads_kN=loads, **kw)
+    monkeypatch.setattr(diagnose, "REACH", np.inf)
+    every = bilinear_support_columns(rel, 0.75, EI, loads_kN=loads, **kw)
+    for ours, dense in zip(near, every):
+        assert np.abs(ours - dense).max() < 1e-12 * np.abs(dense).max()
+    assert np.abs(near[0] - elastic_columns(rel, 0.75, EI)).max() > 1e-3 * np.abs(near[0]).max()
+
+
+def test_the_elastic_line_and_the_ringing_drop_only_what_lies_beyond_their_reach(monkeypatch):
+    import trackid.diagnose as diagnose
+    from trackid.diagnose import ringing_columns
+    rel = whole_train_relative_m()
+    near = elastic_columns(rel, 0.75, EI), ringing_columns(-rel / 30.0, 28.0, 0.04)
+    assert np.count_nonzero(near[0]) < 0.2 * near[0].size        # most of the train is far
+    monkeypatch.setattr(diagnose, "REACH", np.inf)
+    every = elastic_columns(rel, 0.75, EI), ringing_columns(-rel / 30.0, 28.0, 0.04)
+    for ours, dense in zip(near, every):
+        assert np.abs(ours - dense).max() < 1e-13 * np.abs(dense).max()
+
+
+def test_the_support_is_solved_once_per_set_of_contact_states():
+    from trackid.diagnose import _support_solve
+    rng = np.random.default_rng(5)
+    n, nv = 300, 12
+    gvv = 0.05 * rng.random((nv, nv))
+    over = np.zeros((n, nv), bool)
+    over[100:200, 4:8] = rng.random((100, 4)) > 0.5          # a few sets of states
+    rhs = rng.random((n, nv, 3))
+    ours = _support_solve(gvv, over, -1.0, 0.0, rhs)
+    for i in (0, 101, 150, 199, 299):
+        m = np.eye(nv) + gvv * np.where(over[i], 0.0, -1.0)[None, :]
+        assert ours[i] == pytest.approx(np.linalg.solve(m, rhs[i]), rel=1e-12)

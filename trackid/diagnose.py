@@ -320,13 +320,43 @@ def _bogie_index(offsets_m, max_spacing_m=3.5):
 
 # --------------------------------------------------------------------------- elastic lines
 
+def where_near(x, reach, f, *args):
+    """``f(x, *args)`` where ``|x| < reach``, 0 elsewhere, without evaluating ``f`` there.
+
+    A whole train puts 50 axles and more in every sample's row of the design,
+    of which a handful are near the sensor: the elastic line and the wave
+    packets decay as e^(-|x|/L) and e^(-|tau|/T), and beyond ``REACH`` of
+    those lengths an axle's share is below e^-32 (1e-14) of its peak.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+    reach : float or numpy.ndarray
+        Broadcast against ``x``.
+    f : callable
+        Elementwise, called on the near entries of ``x`` and of ``args``.
+    args : numpy.ndarray
+        Broadcast against ``x``.
+    """
+    near = np.abs(x) < reach
+    values = f(x[near], *(np.broadcast_to(a, x.shape)[near] for a in args))
+    out = np.zeros(x.shape, dtype=values.dtype)
+    out[near] = values
+    return out
+
+
+#: Distance, in decay lengths, beyond which an axle's share is dropped (:func:`where_near`).
+REACH = 32.0
+
+
 def elastic_columns(rel_m, L_m, ei):
     """Deflection per unit wheel load of each axle, Eq. (7)-(9) [mm/kN], shape of ``rel_m``.
 
     ``L_m`` is one value or one per axle.
     """
     L = np.broadcast_to(np.asarray(L_m, float), rel_m.shape[1:])
-    return elastic.shape_function(rel_m, L) * elastic.peak_deflection(1e3, ei, L) * 1e3
+    eta = where_near(rel_m, REACH * L, elastic.shape_function, L)
+    return eta * elastic.peak_deflection(1e3, ei, L) * 1e3
 
 
 def damped_columns(rel_m, L_m, ei, speed_m_s, damping, mass_per_length=MASS_PER_LENGTH):
@@ -409,11 +439,22 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
     xv = start_m + h * (np.arange(nv) + 0.5)
     k = float(elastic.foundation_modulus(ei, L_m))
     green = lambda d: elastic.shape_function(d, L_m) * float(elastic.peak_deflection(1.0, ei, L_m))
+    # only the axles within REACH * L of the zone change its support; each
+    # sample's are gathered first (m of them at most), the others' elastic
+    # line is the plain one (where_near)
     x_axle = -rel_m                                                    # axle positions [m]
-    gva = green(xv[None, :, None] - x_axle[:, None, :])               # (n, nv, na) m/N
+    reach = REACH * L_m
+    near = (x_axle > start_m - reach) & (x_axle < end_m + reach)
+    m = max(1, int(near.sum(axis=1).max()))
+    idx = np.argsort(~near, axis=1, kind="stable")[:, :m]              # (n, m) axle numbers
+    gathered = np.take_along_axis(near, idx, axis=1)
+    # the others stand 1000 L off: their elastic line underflows to exactly 0
+    x_near = np.where(gathered, np.take_along_axis(x_axle, idx, axis=1), end_m + 1e3 * L_m)
+    loads_near = np.where(gathered, np.asarray(loads_kN, float)[idx], 0.0)
+    gva = green(xv[None, :, None] - x_near[:, None, :])               # (n, nv, m) m/N
     gvv = green(xv[:, None] - xv[None, :]) * k * h                    # (nv, nv)
     gsv = green(xv) * k * h                                            # (nv,)
-    u0 = gva @ (loads_kN * 1e3)                                        # (n, nv) m
+    u0 = np.einsum("nvm,nm->nv", gva, loads_near * 1e3)                # (n, nv) m
     bend = lambda over: (above - below) * (gvv @ (over * depth_m).T).T[..., None]
     over = u0 > depth_m
     for _ in range(max_iterations):
@@ -425,7 +466,10 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
     sol = _support_solve(gvv, over, below, above, np.concatenate([gva, bend(over)], axis=2))
     beta = np.where(over, above, below)
     # sensor: u_s = u_0,s - gsv (beta u_v - D (above - below) depth)
-    cols = green(x_axle) - np.einsum("v,nv,nva->na", gsv, beta, sol[..., :-1])
+    change = np.einsum("v,nv,nvm->nm", gsv, beta, sol[..., :-1])
+    cols = elastic_columns(rel_m, L_m, ei) * 1e-6                      # m/N
+    rows = np.nonzero(gathered)
+    cols[rows[0], idx[rows]] -= change[rows]
     gap = -np.einsum("v,nv,nv->n", gsv, beta, sol[..., -1]) + (above - below) * (over * depth_m) @ gsv
     return cols * 1e6, gap * 1e3
 
@@ -446,10 +490,26 @@ def _thinned(travel, step_m):
 
 
 def _support_solve(gvv, over, below, above, rhs):
-    """Solve (I + G beta) X = rhs for every sample at once (batched LAPACK)."""
-    beta = np.where(over, above, below)                               # (n, nv)
+    """Solve (I + G beta) X = rhs for every sample, rhs (n, nv, k).
+
+    The matrix depends on the sample only through its contact states
+    ``over``, and few samples differ in them (a wheel closes the gap over a
+    handful of points at a time): one solve per distinct set of states, for
+    all of its samples' right-hand sides together.
+    """
+    # rows of states as bytes (np.unique along an axis of booleans is 100 times slower)
+    packed = np.ascontiguousarray(np.packbits(over, axis=1))
+    _, first, which = np.unique(packed.view(np.dtype((np.void, packed.shape[1])))[:, 0],
+                                return_index=True, return_inverse=True)
+    beta = np.where(over[first], above, below)                         # (u, nv)
     m = np.eye(gvv.shape[0])[None] + gvv[None] * beta[:, None, :]
-    return np.linalg.solve(m, rhs)
+    n, nv, k = rhs.shape
+    out = np.empty_like(rhs)
+    for state, rows in enumerate(np.split(np.argsort(which, kind="stable"),
+                                          np.cumsum(np.bincount(which))[:-1])):
+        b = rhs[rows].transpose(1, 0, 2).reshape(nv, -1)
+        out[rows] = np.linalg.solve(m[state], b).reshape(nv, rows.size, k).transpose(1, 0, 2)
+    return out
 
 
 def ringing_columns(tau_s, frequency_hz, decay_s):
@@ -472,10 +532,9 @@ def ringing_columns(tau_s, frequency_hz, decay_s):
     -------
     numpy.ndarray, shape (n, 2)
     """
-    envelope = np.exp(-np.abs(tau_s) / decay_s)
-    phase = 2 * np.pi * frequency_hz * tau_s
-    return np.column_stack([(envelope * np.cos(phase)).sum(axis=1),
-                            (envelope * np.sin(phase)).sum(axis=1)])
+    packets = where_near(tau_s, REACH * decay_s, lambda tau: np.exp(
+        -np.abs(tau) / decay_s + 2j * np.pi * frequency_hz * tau)).sum(axis=1)
+    return np.column_stack([packets.real, packets.imag])
 
 
 # --------------------------------------------------------------------------- models

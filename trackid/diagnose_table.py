@@ -212,7 +212,8 @@ def main(argv=None):
                     help=f"comma-separated causes of {', '.join(HIDDEN)}")
     ap.add_argument("--sizes", default="", metavar="NAME=VALUE,...",
                     help="hidden parameters set instead of drawn, in the units of their names "
-                         "(speed_m_s, L_m and those of trackid.hidden.SIZES), e.g. acceleration_m_s2=1.5")
+                         "(speed_m_s, L_m, vehicles and those of trackid.hidden.SIZES), e.g. "
+                         "acceleration_m_s2=1.5")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes")
     ap.add_argument("--log", default="diagnose_table.jsonl", help="JSON line per case (appended)")
     ap.add_argument("--summarise", metavar="LOG", help="only print the table of a log")

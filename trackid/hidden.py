@@ -6,7 +6,7 @@ with one cause of DESIGN.md section 4 switched on and its parameters drawn at
 random within the ranges met on ballasted track, plus LVDT-like noise: white
 noise, mains hum and quantisation. The truth travels with the record.
 
-The train is the first two vehicles of a random catalogue entry, loads
+The train is the first two vehicles (``sizes={"vehicles": n}``: n) of a random catalogue entry, loads
 scattered +-10 % about the nominal ones, speed 15-45 m/s; the track is the
 one-beam model with a random stiffness (L 0.6-0.9 m) and the small foundation
 damping of a clean record (at most 0.01 MN s/m^2, below what 5 um of noise
@@ -124,8 +124,8 @@ def expected_verdict(cause):
 
 def size_names(cause):
     """The names that ``hidden_cause_record(cause, sizes=...)`` takes:
-    ``speed_m_s``, ``L_m`` and the cause's ``SIZES``."""
-    return ("speed_m_s", "L_m", *SIZES.get(cause, ()))
+    ``speed_m_s``, ``L_m``, ``vehicles`` and the cause's ``SIZES``."""
+    return ("speed_m_s", "L_m", "vehicles", *SIZES.get(cause, ()))
 
 
 def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=None):
@@ -143,8 +143,9 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
         Time step [s] and rail node spacing [m] of the forward model.
     sizes : dict, optional
         Hidden parameters set instead of drawn, by their names in ``truth``:
-        ``speed_m_s`` and ``L_m`` for every cause, those of ``SIZES`` for
-        theirs. For effects beyond the ranges above; every draw is still
+        ``speed_m_s``, ``L_m`` and ``vehicles`` (the train's first 2 by
+        default; more than it has: the whole train) for every cause, those
+        of ``SIZES`` for theirs. For effects beyond the ranges above; every draw is still
         made, so the record's other parameters and its noise are ``seed``'s.
 
     Returns
@@ -171,9 +172,12 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
     # track, noise) do not depend on whether the pads are damped
     pad_rng = np.random.default_rng([seed, 1])
     full = load_train(str(rng.choice(catalogue())))
-    train = Train(f"{full.id}-2", f"first two vehicles of {full.name}", full.source,
-                  full.vehicles[:2])
-    loads = train.nominal_wheel_loads_N * rng.uniform(0.9, 1.1, train.n_axles)
+    train = leading_vehicles(full, int(given("vehicles", 2)))
+    # the first two vehicles' scatter from the seed's stream, the rest's from
+    # their own: a longer train leaves every other draw as it was
+    scatter = rng.uniform(0.9, 1.1, leading_vehicles(full, 2).n_axles)
+    more = np.random.default_rng([seed, 2]).uniform(0.9, 1.1, train.n_axles)[scatter.size:]
+    loads = train.nominal_wheel_loads_N * np.concatenate([scatter, more])[:train.n_axles]
     speed = given("speed_m_s", rng.uniform(15.0, 45.0))
     L = given("L_m", rng.uniform(0.6, 0.9))
     p = dict(TRACK_PARAMETERS["paper-table1"], ei=EI_UIC60,
@@ -283,6 +287,15 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
     record = sim.to_record(metadata={"generator": f"trackid.hidden ({cause})", "seed": seed})
     record = replace(record, channels={"deflection": z}, source=f"<hidden {cause} seed {seed}>")
     return record, train, truth
+
+
+def leading_vehicles(train, n):
+    """The first ``n`` vehicles of ``train`` (all of them where it has fewer), as a train."""
+    if n < 1:
+        raise ValueError(f"a train needs at least one vehicle, got vehicles={n}")
+    n = min(n, len(train.vehicles))
+    return Train(f"{train.id}-{n}", f"first {n} vehicles of {train.name}", train.source,
+                 train.vehicles[:n])
 
 
 def boussinesq_ground(wheel_x_m, loads_N, *, distance_m, modulus, poisson=0.3):
