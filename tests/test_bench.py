@@ -11,3 +11,10 @@ def test_fit_benchmark_runs_and_agrees_with_scipy(capsys):
     # the two solvers of the same residual land on the same loads (to 1 N)
     diff = float(out.split("max load difference to casadi")[1].split("N")[0])
     assert diff < 1.0
+
+
+def test_diagnose_benchmark_runs_against_the_dense_baseline(capsys):
+    bench.bench_diagnose(vehicles=1)
+    out = capsys.readouterr().out
+    assert "ICE1-1: 4 axles" in out and "ratio every axle / near" in out
+    assert out.split("same verdict")[1].split()[0] == "True"

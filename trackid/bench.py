@@ -1,4 +1,4 @@
-"""Benchmarks: ``python -m trackid.bench fit|simulate|survey|void``.
+"""Benchmarks: ``python -m trackid.bench fit|simulate|survey|void|diagnose``.
 
 Figures are wall times on this machine, and ratios against a baseline run in the
 same process, because shared machines are noisy. Nothing here is a test.
@@ -178,8 +178,33 @@ def bench_void(repeat=1):
     print_rows(rows)
 
 
+def bench_diagnose(repeat=1, vehicles=14):
+    """Diagnose a whole train's hidden-cause record (clean seed 300: an ICE 1,
+    56 axles at 31.7 m/s, 2400 Hz, with ``vehicles=14``) and, as the baseline,
+    the same with every axle evaluated at every sample (``REACH`` infinite)."""
+    from unittest import mock
+
+    from . import diagnose as diag
+    from .hidden import hidden_cause_record
+    from .identify import fit_record
+
+    record, train, _ = hidden_cause_record("clean", seed=300, sizes={"vehicles": vehicles})
+    fit = fit_record(record, train)
+    n = diag.context_from_fit(fit).n
+    t_near, d = best_of(lambda: diag.diagnose(fit), repeat)
+    with mock.patch.object(diag, "REACH", np.inf):
+        t_dense, dense = best_of(lambda: diag.diagnose(fit), repeat)
+    rows = [("record", f"clean seed 300, {train.id}: {train.n_axles} axles, {record.time.size} samples, "
+                       f"{n} analysed"),
+            ("diagnose, near axles only", f"{t_near:.1f} s (void {d.finding('void_zone').seconds:.1f} s)"),
+            ("diagnose, every axle (baseline)", f"{t_dense:.1f} s (void {dense.finding('void_zone').seconds:.1f} s)"),
+            ("ratio every axle / near", f"{t_dense / t_near:.2f}"),
+            ("same verdict", str(d.verdict == dense.verdict))]
+    print_rows(rows)
+
+
 STAGES = {"fit": bench_fit, "simulate": bench_simulate, "survey": bench_survey,
-          "void": bench_void}
+          "void": bench_void, "diagnose": bench_diagnose}
 
 
 def main(argv=None):
