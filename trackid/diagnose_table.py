@@ -21,13 +21,13 @@ import argparse
 import json
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
 from .diagnose import EXTENSIONS, diagnose, explained_threshold_mm, is_candidate, rms_beyond
 from .hidden import HIDDEN, NOISE_LEVELS, expected_verdict, hidden_cause_record, size_names
 from .identify import fit_record
+from .workers import process_pool
 
 #: The parameter compared with the truth per cause: (reported name, truth name, scale).
 MAIN_PARAMETER = {
@@ -231,7 +231,7 @@ def main(argv=None):
     jobs = [(c, s, n, sizes) for n in args.noise.split(",")
             for s in range(args.first_seed, args.first_seed + args.cases) for c in args.causes.split(",")]
     done = []
-    with open(args.log, "a") as log, ProcessPoolExecutor(max_workers=args.jobs) as pool:
+    with open(args.log, "a") as log, process_pool(args.jobs) as pool:
         for case in pool.map(run_case, *zip(*jobs)):
             done.append(case)
             log.write(json.dumps(case, default=float) + "\n")

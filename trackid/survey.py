@@ -14,7 +14,7 @@ its record file, channel, train and speed together with the content hashes of
 the record and train files, so a finished row is neither redone nor
 duplicated, and a row whose file or fit inputs changed is fitted again.
 """
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from concurrent.futures.process import BrokenProcessPool
 import csv
 from dataclasses import dataclass, field
@@ -40,6 +40,7 @@ from .passage import WINDOW_DEFAULT
 from .record import RecordError
 from .store import SurveyError
 from .trains import TrainFileError, load_train
+from .workers import available_cores, process_pool
 
 try:
     import resource
@@ -601,12 +602,8 @@ def fit_task(task):
 
 # --- running the batch -----------------------------------------------------------------
 
-def default_workers():
-    """Cores available to this process."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:
-        return os.cpu_count() or 1
+#: Cores available to this process.
+default_workers = available_cores
 
 
 def _completed_local(tasks, workers):
@@ -616,8 +613,7 @@ def _completed_local(tasks, workers):
     builds its casadi problems once (they are cached per shape and process).
     """
     # 'spawn': workers start from a clean interpreter, inheriting no state
-    pool = ProcessPoolExecutor(max_workers=workers,
-                               mp_context=multiprocessing.get_context("spawn"))
+    pool = process_pool(workers, mp_context=multiprocessing.get_context("spawn"))
     try:
         futures = [pool.submit(fit_task, t) for t in tasks]
         for future in as_completed(futures):

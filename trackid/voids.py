@@ -28,8 +28,6 @@ References
    length estimated at 2.5-3.0 m from the wavelength of the basin) and
    conclusion 5 (multi-point measurement for void diagnostics).
 """
-import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from functools import partial
 
@@ -40,6 +38,7 @@ from . import elastic
 from .diagnose import parameter_covariance
 from .dynamics import void_zone
 from .verify import one_beam_track, simulate_at_sensors
+from .workers import available_cores, process_pool
 
 #: Mesh and time step of the forward model inside the fit [m], [s]: coarser than the
 #: generators' 0.05 m and 1e-4 s; halving the step moved the fitted depth by < 0.001 mm.
@@ -382,11 +381,11 @@ def _simulate_void(L_m, void, *, ei, params, train, passage, loads, sensor_x_m, 
 def _pool(workers):
     """A process pool of ``workers`` (default: the cores), or None to run in this process
     (also where processes cannot be started, e.g. inside a daemonic worker)."""
-    n = (os.cpu_count() or 1) if workers is None else int(workers)
+    n = available_cores() if workers is None else int(workers)
     if n <= 1:
         return None
     try:
-        return ProcessPoolExecutor(max_workers=n)
+        return process_pool(n)
     except (OSError, ValueError):
         return None
 

@@ -1,0 +1,38 @@
+"""Process pools for batch work (survey, void fits, the diagnosis table).
+
+numpy's BLAS (OpenBLAS) starts as many threads as there are cores in every
+process, so two workers on two cores run four threads that spin against each
+other: a whole train's diagnosis (clean hidden-cause seed 300, an ICE 1 of 56
+axles) took 309 s in each of two processes side by side, and 65 s with one
+BLAS thread each. Every worker of :func:`process_pool` keeps its share of the
+cores (threadpoolctl sets the limit inside the running process, which an
+environment variable cannot once numpy is loaded).
+"""
+import os
+from concurrent.futures import ProcessPoolExecutor
+
+from threadpoolctl import threadpool_limits
+
+_limits = []     # the limit of this worker process, kept for its lifetime
+
+
+def available_cores():
+    """Cores available to this process."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def _share_cores(threads):
+    # a spawned worker has not loaded numpy yet: load its BLAS, then limit it
+    import numpy  # noqa: F401
+    _limits.append(threadpool_limits(limits=threads))
+
+
+def process_pool(workers, *, mp_context=None):
+    """A ``ProcessPoolExecutor`` of ``workers`` processes, each with
+    ``available_cores() // workers`` BLAS threads (at least one)."""
+    threads = max(1, available_cores() // workers)
+    return ProcessPoolExecutor(max_workers=workers, mp_context=mp_context,
+                               initializer=_share_cores, initargs=(threads,))
