@@ -161,8 +161,6 @@ def summarise(cases):
                 rows.append(f"\n{cause} at {noise}: {len(listed)} of the other verdicts "
                             f"({', '.join(verdicts)}) list {expected_verdict(cause)} "
                             "among their candidate findings.")
-    for cause in HIDDEN:
-        for noise in NOISE_LEVELS:
             bounds = [c for c in cases if c["cause"] == cause and c["noise"] == noise and is_lower_bound(c)]
             if not bounds:
                 continue

@@ -201,9 +201,7 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
         a, kp, kb, cp = sleeper_supports(rng, p["foundation_modulus"], pad_rng)
         eta = given("ballast_damping_MN_s_per_m2", rng.uniform(0.1e6, 0.6e6), 1e-6)
         speed = truth["speed_m_s"] = given("speed_m_s", rng.uniform(25.0, 45.0))
-        track = DiscreteSupportTrack.from_parameters(
-            DISCRETE_TRACK_PARAMETERS, sleeper_spacing=a, pad_stiffness=kp, pad_damping=cp,
-            ballast_stiffness=kb, ballast_damping=eta * a, sleeper_x0_m=rng.uniform(0.0, a))
+        track = sleeper_track(a, kp, kb, cp, ballast_damping=eta * a, sleeper_x0_m=rng.uniform(0.0, a))
         truth.update(ballast_damping_MN_s_per_m2=eta * 1e-6, spacing_m=a, L_m=track.characteristic_length_m(),
                      damping_MN_s_per_m2=series_damping(kp, cp, kb, eta * a) / a * 1e-6)
     elif cause == "hanging_sleepers":
@@ -214,10 +212,8 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
         # the sleeper nearest the sensor and up to n - 1 before it hang
         first = x0 + a * (np.round(-x0 / a) - rng.integers(0, n))
         gap = void_zone(start_m=first - a / 2, end_m=first + (n - 0.5) * a, depth_m=depth)
-        track = DiscreteSupportTrack.from_parameters(
-            DISCRETE_TRACK_PARAMETERS, sleeper_spacing=a, pad_stiffness=kp, pad_damping=cp,
-            ballast_stiffness=kb, ballast_damping=p["foundation_damping"] * a, sleeper_x0_m=x0,
-            sleeper_gap=gap)
+        track = sleeper_track(a, kp, kb, cp, ballast_damping=p["foundation_damping"] * a,
+                              sleeper_x0_m=x0, sleeper_gap=gap)
         truth.update(z_void_mm=depth * 1e3, sleepers_hanging=n, length_m=n * a,
                      centre_m=float(first + (n - 1) * a / 2), spacing_m=a, L_m=track.characteristic_length_m())
     elif cause == "nonlinear_foundation":
@@ -234,10 +230,8 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
         truth["acceleration_m_s2"] = accel
     elif cause == "discrete_supports":
         a, kp, kb, cp = sleeper_supports(rng, p["foundation_modulus"], pad_rng)
-        track = DiscreteSupportTrack.from_parameters(
-            DISCRETE_TRACK_PARAMETERS, sleeper_spacing=a, pad_stiffness=kp, pad_damping=cp,
-            ballast_stiffness=kb, ballast_damping=p["foundation_damping"] * a,
-            sleeper_x0_m=rng.uniform(0.0, a))
+        track = sleeper_track(a, kp, kb, cp, ballast_damping=p["foundation_damping"] * a,
+                              sleeper_x0_m=rng.uniform(0.0, a))
         truth.update(spacing_m=a, pad_stiffness_MN_per_m=kp * 1e-6, pad_damping_kN_s_per_m=cp * 1e-3,
                      L_m=track.characteristic_length_m())
     elif cause == "track_grid_resonance":
@@ -341,6 +335,16 @@ def sleeper_supports(rng, foundation_modulus, pad_rng):
     return a, kp, 1.0 / (1.0 / k_series - 1.0 / kp), pad_rng.uniform(40e3, 100e3)
 
 
+def sleeper_track(spacing, pad_stiffness, ballast_stiffness, pad_damping, **kwargs):
+    """The two-layer track of ``DISCRETE_TRACK_PARAMETERS`` on the supports of
+    :func:`sleeper_supports` (its four values, in its order), with ``kwargs``
+    (ballast damping, sleeper position and mass, gaps) as for
+    :class:`~trackid.dynamics.discrete.DiscreteSupportTrack`."""
+    return DiscreteSupportTrack.from_parameters(
+        DISCRETE_TRACK_PARAMETERS, sleeper_spacing=spacing, pad_stiffness=pad_stiffness,
+        ballast_stiffness=ballast_stiffness, pad_damping=pad_damping, **kwargs)
+
+
 def series_damping(pad_stiffness, pad_damping, ballast_stiffness, ballast_damping):
     """Damping of a damped pad in series with damped ballast, at low frequency [N s/m].
 
@@ -383,10 +387,9 @@ def track_grid(rng, foundation_modulus, pad_rng):
     mass = rng.uniform(120.0, 160.0) + rng.uniform(300.0, 1600.0)
     zeta = rng.uniform(0.03, 0.15)
     rail = DISCRETE_TRACK_PARAMETERS["rail_mass_per_length"] * a
-    return DiscreteSupportTrack.from_parameters(
-        DISCRETE_TRACK_PARAMETERS, sleeper_spacing=a, pad_stiffness=kp, pad_damping=cp,
-        ballast_stiffness=kb, sleeper_mass=mass, ballast_damping=2 * zeta * np.sqrt(kb * (mass + rail)),
-        sleeper_x0_m=rng.uniform(0.0, a))
+    return sleeper_track(a, kp, kb, cp, sleeper_mass=mass,
+                         ballast_damping=2 * zeta * np.sqrt(kb * (mass + rail)),
+                         sleeper_x0_m=rng.uniform(0.0, a))
 
 
 def track_grid_frequency_hz(track, *, wheel_mass_kg=UNSPRUNG_MASS_KG, f_min_hz=5.0,

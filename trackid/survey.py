@@ -50,7 +50,7 @@ except ImportError:      # not on Windows: peak memory is then not reported
 __all__ = ["SurveyError", "ManifestRow", "Manifest", "FitOptions", "FitTask", "SurveyRun",
            "ProgressBar", "MANIFEST_COLUMNS", "OPTIONAL_COLUMNS", "read_manifest",
            "parse_km", "parse_date", "file_sha256", "row_key", "fit_one", "fit_task", "run_survey",
-           "diagnose_available", "require_diagnose", "default_workers", "resolve_train"]
+           "diagnose_available", "require_diagnose", "resolve_train"]
 
 #: Columns every manifest row must give.
 MANIFEST_COLUMNS = ("path", "site", "km", "rail", "sensor", "train", "date")
@@ -602,10 +602,6 @@ def fit_task(task):
 
 # --- running the batch -----------------------------------------------------------------
 
-#: Cores available to this process.
-default_workers = available_cores
-
-
 def _completed_local(tasks, workers):
     """Results of ``tasks`` as they finish, on ``workers`` long-lived processes.
 
@@ -764,7 +760,7 @@ def run_survey(manifest, db, *, options=FitOptions(), workers=None, scheduler=No
         if scheduler:
             results, where = _completed_dask(tasks, scheduler, notes), scheduler
         else:
-            where = min(workers or default_workers(), len(tasks))
+            where = min(workers or available_cores(), len(tasks))
             results = _completed_local(tasks, where) if tasks else iter(())
         counts = {"ok": 0, "error": 0}
         peak = {}

@@ -135,7 +135,7 @@ def run(repeat=1, *, n_records=1000):
     """
     from .identify import fit_record
     from .io import read_record
-    from .survey import default_workers
+    from .workers import available_cores
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
@@ -158,7 +158,7 @@ def run(repeat=1, *, n_records=1000):
     per1, per2 = cpu1[0] / run1.n_ok, cpu2[0] / run2.n_ok
     rows = [
         ("load average at the end", " ".join(f"{x:.1f}" for x in os.getloadavg())
-         + f"  ({default_workers()} cores; other work on the machine slows the wall times)"),
+         + f"  ({available_cores()} cores; other work on the machine slows the wall times)"),
         ("records", f"{train.n_axles} axles, 4 vehicles, 2400 Hz, 20-45 m/s; "
                     f"{DISTINCT_RECORDS} distinct, generated in {t_gen:.0f} s"),
         ("fit in this process (warm)", f"{t_serial * 1e3:8.1f} ms/record wall, "
