@@ -604,6 +604,29 @@ def test_sizes_beyond_the_drawn_ranges_change_only_what_they_name():
         hidden_cause_record("clean", seed=1, sizes={"z_void_mm": 3.0})
 
 
+def test_the_base_fit_takes_up_nearly_all_of_a_stiffening():
+    # stiffening seed 101 (r 0.55 beyond 0.64 mm under an RBDe560 and its
+    # coach): the stiffening moves the record by 5.8 noise levels RMS, yet the
+    # base fit's loads and L take up all but 0.13 noise levels of it, under
+    # the 0.2 its extension must explain: the table counts such records
+    # against the twin without the cause
+    from trackid.diagnose_table import twin_base_rms_mm
+    from trackid.hidden import SWITCHED_OFF
+    rec, train, truth = hidden_cause_record("nonlinear_foundation", seed=101)
+    twin, _, twin_truth = hidden_cause_record("nonlinear_foundation", seed=101,
+                                              sizes=SWITCHED_OFF["nonlinear_foundation"])
+    assert twin_truth == {**truth, "stiffening_ratio": 0.0}
+    z, z0 = rec.channels["deflection"], twin.channels["deflection"]
+    quiet = rec.time < rec.time[0] + 0.3                 # before the first wheel: the same noise
+    assert np.array_equal(z[quiet], z0[quiet])
+    d = diagnose(fit_record(rec, train), causes=(), holdout=False)
+    passage = np.abs(z0) > 0.02 * np.abs(z0).max()
+    hidden = np.sqrt(np.mean((z - z0)[passage] ** 2))
+    left = np.sqrt(d.base.rms_mm ** 2 - twin_base_rms_mm("nonlinear_foundation", 101, "5um") ** 2)
+    assert hidden * 1e3 > 5 * d.noise_mm
+    assert 0.05 * d.noise_mm < left < 0.2 * d.noise_mm
+
+
 def test_a_longer_train_changes_only_the_train():
     from trackid.hidden import leading_vehicles
     short = hidden_cause_record("clean", seed=101, noise=QUIET)       # an RBDe560's first two
@@ -760,6 +783,9 @@ def test_the_table_counts_each_cause_against_its_own_threshold():
 
     assert not below_noise(case("nonlinear_foundation", "none", 0.3))     # its threshold is 0.2
     assert below_noise(case("foundation_damping", "none", 0.3))           # its threshold is 0.4
+    # where the twin without the cause is logged, the effect is measured beyond it
+    twinned = dict(case("nonlinear_foundation", "none", 0.3), twin_base_rms_mm=0.01 * np.sqrt(1 + 0.25 ** 2))
+    assert below_noise(twinned)                                           # sqrt(0.3^2 - 0.25^2) = 0.17
     cases = [case("nonlinear_foundation", "nonlinear_foundation", 1.0,
                   {"stiffening_ratio": 1.1}, {"stiffening_ratio": 1.0}, {"stiffening_ratio": 0.04}),
              case("nonlinear_foundation", "none", 0.1), case("nonlinear_foundation", "void_zone", 0.5),
@@ -779,6 +805,8 @@ def test_the_table_counts_each_cause_against_its_own_threshold():
     # one of three named, r 10 % off and 2.5 SE, a tie of wrong verdicts named
     # alphabetically, one below 0.2
     assert "| nonlinear_foundation | 5um | 3 | 1/3 (33 %) | 10 % | 0/1 | none | 1 |" in rows
+    assert ("nonlinear_foundation at 5um: 1 of the 2 records above the threshold named, "
+            "0 of the 1 below." in rows)
     assert "| clean (false discoveries) | 5um | 1 | 1/1 (100 %) | - | - | - | - |" in rows
     # 0.002 mm off: within 2 SE of 0.0012 mm, not of 0.0008 mm
     assert "| baseline_drift | 5um | 2 | 2/2 (100 %) | 10 % | 1/2 | - | 0 |" in rows

@@ -10,9 +10,10 @@ error of the cause's main parameter over the correctly diagnosed cases, the
 share of those whose truth lies within two of the reported standard errors
 (95 % were the model right and the errors random), and
 how many records hide an effect too small for the verdict to name: the base
-fit's RMS exceeds the noise, in quadrature (sqrt(rms^2 - noise^2)), by less
-than the cause's extension must explain (``Model.min_explained`` noise
-levels). For clean records the correct verdict is ``none``; the share of
+fit's RMS exceeds that of the record's twin without the cause
+(:data:`trackid.hidden.SWITCHED_OFF`; for causes without one, the noise), in
+quadrature (sqrt(rms^2 - rms_twin^2)), by less than the cause's extension
+must explain (``Model.min_explained`` noise levels). For clean records the correct verdict is ``none``; the share of
 other verdicts is the false-discovery rate.
 Each case is also written as a JSON line to ``--log`` so that a partial run
 can be summarised with ``--summarise LOG``.
@@ -25,7 +26,8 @@ import time
 import numpy as np
 
 from .diagnose import EXTENSIONS, diagnose, explained_threshold_mm, is_candidate, rms_beyond
-from .hidden import HIDDEN, NOISE_LEVELS, expected_verdict, hidden_cause_record, size_names
+from .hidden import (HIDDEN, NOISE_LEVELS, SWITCHED_OFF, expected_verdict, hidden_cause_record,
+                     size_names)
 from .identify import fit_record
 from .workers import process_pool
 
@@ -71,7 +73,17 @@ def run_case(cause, seed, noise, sizes=None):
                findings={g.cause: {"explained_mm": g.explained_mm, "rms_after_mm": g.rms_after_mm,
                                    "delta_bic": g.delta_bic, "candidate": bool(is_candidate(g, d.noise_mm))}
                          for g in d.findings})
+    if cause in SWITCHED_OFF:
+        out["twin_base_rms_mm"] = twin_base_rms_mm(cause, seed, noise, sizes)
     return out
+
+
+def twin_base_rms_mm(cause, seed, noise, sizes=None):
+    """RMS [mm] of the base fit to the record's twin without ``cause``
+    (:data:`trackid.hidden.SWITCHED_OFF`: the same train, track and noise)."""
+    rec, train, _ = hidden_cause_record(cause, seed=seed, noise=noise,
+                                        sizes={**(sizes or {}), **SWITCHED_OFF[cause]})
+    return diagnose(fit_record(rec, train), causes=(), holdout=False).base.rms_mm
 
 
 def is_lower_bound(case):
@@ -117,12 +129,17 @@ def within_two_se(case):
 
 
 def below_noise(case):
-    """The record's effect, sqrt(base rms^2 - noise^2), is under the noise
-    levels its cause's extension must explain (``Model.min_explained``)."""
+    """The effect the base fit leaves of the hidden cause is under the noise
+    levels its cause's extension must explain (``Model.min_explained``).
+
+    The effect is sqrt(base rms^2 - twin rms^2) where the log has the base
+    fit to the record's twin without the cause (``twin_base_rms_mm``), else
+    sqrt(base rms^2 - noise^2), which also counts what the static line
+    misses of every passage's dynamics."""
     want = expected_verdict(case["cause"])
     if "base_rms_mm" not in case or want not in EXTENSIONS:
         return False
-    effect = rms_beyond(case["base_rms_mm"], case["noise_mm"])
+    effect = rms_beyond(case["base_rms_mm"], case.get("twin_base_rms_mm", case["noise_mm"]))
     return effect < explained_threshold_mm(want, case["noise_mm"])
 
 
@@ -154,14 +171,20 @@ def summarise(cases):
                         f"({100 * ok / len(sel):.0f} %) | {err} | {cover} | {common} | {hidden} |")
     for cause in HIDDEN:
         for noise in NOISE_LEVELS:
-            listed = [c for c in cases if c["cause"] == cause and c["noise"] == noise
-                      and is_listed_beside(c)]
+            sel = [c for c in cases if c["cause"] == cause and c["noise"] == noise]
+            below = [c for c in sel if below_noise(c)]
+            if below:
+                named = lambda group: sum(c["verdict"] == expected_verdict(cause) for c in group)
+                above = [c for c in sel if not below_noise(c)]
+                rows.append(f"\n{cause} at {noise}: {named(above)} of the {len(above)} records above "
+                            f"the threshold named, {named(below)} of the {len(below)} below.")
+            listed = [c for c in sel if is_listed_beside(c)]
             if listed:
                 verdicts = sorted({c["verdict"] for c in listed})
                 rows.append(f"\n{cause} at {noise}: {len(listed)} of the other verdicts "
                             f"({', '.join(verdicts)}) list {expected_verdict(cause)} "
                             "among their candidate findings.")
-            bounds = [c for c in cases if c["cause"] == cause and c["noise"] == noise and is_lower_bound(c)]
+            bounds = [c for c in sel if is_lower_bound(c)]
             if not bounds:
                 continue
             excess = np.array([c["found"]["z_void_lower_bound_mm"] - c["truth"]["z_void_mm"] for c in bounds])

@@ -116,6 +116,16 @@ SIZES = {"foundation_damping": ("damping_MN_s_per_m2",),
          "baseline_drift": ("drift_across_passage_mm",),
          "zero_line_step": ("step_mm",)}
 
+#: Sizes that switch a cause off (``sizes=SWITCHED_OFF[cause]``): every draw,
+#: the noise's included, stays the seed's, so the record less its twin is the
+#: hidden effect alone. The void is left out: a zone of depth 0 is still
+#: tensionless (Eq. 1), not the plain track.
+SWITCHED_OFF = {"foundation_damping": {"damping_MN_s_per_m2": 0.0},
+                "nonlinear_foundation": {"stiffening_ratio": 0.0},
+                "speed_change": {"acceleration_m_s2": 0.0},
+                "baseline_drift": {"drift_across_passage_mm": 0.0},
+                "zero_line_step": {"step_mm": 0.0}}
+
 
 def expected_verdict(cause):
     """The verdict of ``trackid diagnose`` that names what a ``cause`` record hides."""
