@@ -98,6 +98,29 @@ def test_a_ringing_voided_span_does_not_hide_the_train():
     assert fit.passage.speed_m_s == pytest.approx(truth["speed_m_s"], rel=0.01)
 
 
+def test_merged_peaks_pushed_off_their_bogies_do_not_set_a_wrong_speed():
+    # a Sgns wagon at full load and one at 0.3 of it (the stiffening row's
+    # seed 100 with the stiffening off, 15 um): each bogie's merged peak sits
+    # at its heavier side, up to 1.5 m off its centre. At the lightest
+    # smoothing three of the four peaks matched the centres at 22.5 m/s,
+    # leaving the tallest peak out and the lines explaining 62 % of the
+    # variance near it; the fit placed the train at 19.8 m/s and +1.9 m/s^2.
+    # Now the 0.05 s smoothing matches all four, refined to 20.64 m/s
+    from trackid.hidden import SWITCHED_OFF, hidden_cause_record
+
+    record, train, truth = hidden_cause_record("nonlinear_foundation", seed=100, noise="15um",
+                                               sizes=SWITCHED_OFF["nonlinear_foundation"])
+    t, z = record.time, record.channels["deflection"]
+    centres, _ = P.merged_bogies(train.axle_positions_m)
+    peaks = P.detect_axle_peaks(t, z, None, smoothing_s=P.SMOOTHING_LADDER_S[0])
+    tol = 0.25 * np.min(np.diff(centres))                   # find_passage's, 1.385 m
+    first = P.match_axle_pattern(peaks, centres, tolerance_m=tol, record_span_s=(t[0], t[-1]))
+    assert first.n_matched == 3 and first.speed_m_s > 1.05 * truth["speed_m_s"]
+    _, p = P.find_passage(t, z, None, train.axle_positions_m, record_span_s=(t[0], t[-1]))
+    assert p.speed_m_s == pytest.approx(truth["speed_m_s"], rel=0.005)
+    assert P.template_explained(t, z, None, p) > P.MIN_REFINE_EXPLAINED
+
+
 def test_a_rail_ringing_as_strongly_as_the_wheels_press_it_is_matched_by_template():
     # a 3 mm void over 3 m (development seed 38): the rail over it rings at
     # +-1.5 mm and 18 Hz between the bogies and after the train, so that no

@@ -423,6 +423,7 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
     # match the bogie centres, then place the axles by the train's geometry
     pos = np.asarray(axle_positions_m, float)
     centres, group = merged_bogies(pos)
+    doubtful = None
     if len(centres) < len(pos):
         # a merged peak sits up to a metre off its bogie's centre where the
         # uplift of the next vehicle's bogie pushes it
@@ -439,15 +440,26 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
                 continue
             # a merged peak lies at the taller of its two axles rather than at
             # the centre: the train's elastic lines time the axles better
-            passage = axle_passage_from_bogies(centre_passage, pos, centres, group)
-            return peaks, refine_by_template(time, z, valid, passage, max_shift_m=tol)
+            passage, explained = refine_by_template(
+                time, z, valid, axle_passage_from_bogies(centre_passage, pos, centres, group),
+                max_shift_m=tol)
+            if explained >= MIN_REFINE_EXPLAINED or centre_passage.n_matched == len(centres):
+                return peaks, passage
+            # a bogie left without its peak where the lines miss the record:
+            # peaks pushed beyond the tolerance off their bogies (a light wagon
+            # behind a heavy one) can match a wrong speed, a tall one left out
+            doubtful = doubtful or (peaks, passage, explained)
     # a rail that rings as strongly as the wheels press it (a long void) leaves
     # no peak pattern at all: the train's whole deflection pattern still fits
     try:
-        return detected[SMOOTHING_LADDER_S[0]], match_train_template(
-            time, z, valid, pos, **match_options)
+        template = match_train_template(time, z, valid, pos, **match_options)
     except RecordError:
-        raise first from None
+        if doubtful is None:
+            raise first from None
+        return doubtful[:2]
+    if doubtful is not None and doubtful[2] >= template_explained(time, z, valid, template):
+        return doubtful[:2]
+    return detected[SMOOTHING_LADDER_S[0]], template
 
 
 #: Step of the log-speed grid of :func:`match_train_template` [-]: over a
@@ -586,14 +598,44 @@ def match_train_template(time, z, valid, axle_positions_m, *, record_span_s, spe
 MIN_REFINE_EXPLAINED = 0.9
 
 
+def _template_residual(time, z, valid, passage):
+    """The record near ``passage`` less the train's elastic lines, as a
+    function of (t_ref, v, a); the samples' times [s]; the record's sum of
+    squares about its mean there.
+
+    The samples run from ``TEMPLATE_REACH_M`` before the first axle passes to
+    as far after the last; the model is a zero line plus one Eq. (9) shape
+    function (L = ``TEMPLATE_L_M``) per axle, each with its own best scale
+    (linear, solved at every call).
+    """
+    zf = _bridged(time, z, valid)
+    times = passage.axle_times()
+    reach = TEMPLATE_REACH_M / passage.speed_m_s
+    near = (time > times.min() - reach) & (time < times.max() + reach)
+    step = max(1, int(near.sum() // 4000))
+    t, y = time[near][::step], zf[near][::step]
+
+    def residual(theta):
+        trial = replace(passage, t_ref_s=theta[0], speed_m_s=theta[1], acceleration_m_s2=theta[2])
+        a = np.column_stack([np.ones_like(t), shape_function(trial.relative_positions(t), TEMPLATE_L_M)])
+        return y - a @ np.linalg.lstsq(a, y, rcond=None)[0]
+
+    return residual, t, max(float(np.sum((y - y.mean()) ** 2)), 1e-300)
+
+
+def template_explained(time, z, valid, passage):
+    """Share of the record's variance near ``passage`` that the train's
+    elastic lines at its axle times explain (:func:`_template_residual`) [-]."""
+    residual, _, total = _template_residual(time, z, valid, passage)
+    r = residual([passage.t_ref_s, passage.speed_m_s, passage.acceleration_m_s2])
+    return 1.0 - float(r @ r) / total
+
+
 def refine_by_template(time, z, valid, passage, *, max_shift_m):
     """The passage whose kinematics best fit the train's elastic lines to the record.
 
-    t_ref, v and a are refined by least squares on the samples from
-    ``TEMPLATE_REACH_M`` before the first axle passes to as far after the
-    last, the record modelled as a zero line plus one Eq. (9) shape function
-    (L = ``TEMPLATE_L_M``) per axle, each with its own best scale (linear,
-    solved at every step).
+    t_ref, v and a are refined by least squares on the samples near the
+    passage (:func:`_template_residual`).
 
     Parameters
     ----------
@@ -608,32 +650,27 @@ def refine_by_template(time, z, valid, passage, *, max_shift_m):
 
     Returns
     -------
-    Passage
+    passage : Passage
+    explained : float
+        Share of the variance near the start that the lines explain at the
+        returned passage [-].
     """
-    zf = _bridged(time, z, valid)
-    times = passage.axle_times()
+    residual, t, total = _template_residual(time, z, valid, passage)
     v0 = passage.speed_m_s
-    reach = TEMPLATE_REACH_M / v0
-    near = (time > times.min() - reach) & (time < times.max() + reach)
-    step = max(1, int(near.sum() // 4000))
-    t, y = time[near][::step], zf[near][::step]
-
-    def residual(theta):
-        trial = replace(passage, t_ref_s=theta[0], speed_m_s=theta[1], acceleration_m_s2=theta[2])
-        a = np.column_stack([np.ones_like(t), shape_function(trial.relative_positions(t), TEMPLATE_L_M)])
-        return y - a @ np.linalg.lstsq(a, y, rcond=None)[0]
-
     theta0 = np.array([passage.t_ref_s, v0, passage.acceleration_m_s2])
+    times = passage.axle_times()
     span = float(t[-1] - t[0])
     sol = optimize.least_squares(residual, theta0, x_scale=[0.1 / v0, 0.01 * v0, 0.1 * v0 / span],
                                  method="lm")
     refined = replace(passage, t_ref_s=float(sol.x[0]), speed_m_s=float(sol.x[1]),
                       acceleration_m_s2=float(sol.x[2]))
     moved = np.abs(refined.axle_times() - times) * v0
-    explained = 1.0 - 2.0 * sol.cost / max(float(np.sum((y - y.mean()) ** 2)), 1e-300)
+    explained = 1.0 - 2.0 * sol.cost / total
     # (a train that would stop before its last axle passes has NaN times: kept out too)
-    keep = sol.success and explained >= MIN_REFINE_EXPLAINED and bool(np.all(moved <= max_shift_m))
-    return refined if keep else passage
+    if sol.success and explained >= MIN_REFINE_EXPLAINED and bool(np.all(moved <= max_shift_m)):
+        return refined, explained
+    r0 = residual(theta0)
+    return passage, 1.0 - float(r0 @ r0) / total
 
 
 #: Consecutive axles closer than this may show one merged deflection peak [m]
