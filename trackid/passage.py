@@ -652,8 +652,8 @@ def refine_by_template(time, z, valid, passage, *, max_shift_m):
     -------
     passage : Passage
     explained : float
-        Share of the variance near the start that the lines explain at the
-        returned passage [-].
+        Share of the variance near the passage that the lines explain at it
+        (:func:`template_explained`) [-].
     """
     residual, t, total = _template_residual(time, z, valid, passage)
     v0 = passage.speed_m_s
@@ -669,8 +669,7 @@ def refine_by_template(time, z, valid, passage, *, max_shift_m):
     # (a train that would stop before its last axle passes has NaN times: kept out too)
     if sol.success and explained >= MIN_REFINE_EXPLAINED and bool(np.all(moved <= max_shift_m)):
         return refined, explained
-    r0 = residual(theta0)
-    return passage, 1.0 - float(r0 @ r0) / total
+    return passage, template_explained(time, z, valid, passage)
 
 
 #: Consecutive axles closer than this may show one merged deflection peak [m]
