@@ -189,14 +189,15 @@ def test_a_model_must_beat_the_model_it_contains():
 
 
 def test_each_extension_is_named_above_its_own_threshold():
-    # a stiffening support never lowers a clean record's BIC; damping absorbs
-    # up to 0.36 noise levels of one, the sleepers' modulation 0.24
+    # a stiffening support and the sleepers' modulation (beyond the mains
+    # hum) never lower a clean record's BIC; damping absorbs up to 0.36
+    # noise levels of one
     noise = 0.01
     assert verdict([_finding("nonlinear_foundation", -50.0, 0.003)], noise) == "nonlinear_foundation"
     assert verdict([_finding("foundation_damping", -50.0, 0.003)], noise) == "none"
     assert verdict([_finding("foundation_damping", -50.0, 0.0045)], noise) == "foundation_damping"
-    assert verdict([_finding("discrete_supports", -50.0, 0.0025)], noise) == "none"
-    assert verdict([_finding("discrete_supports", -50.0, 0.0035)], noise) == "discrete_supports"
+    assert verdict([_finding("discrete_supports", -50.0, 0.0015)], noise) == "none"
+    assert verdict([_finding("discrete_supports", -50.0, 0.0025)], noise) == "discrete_supports"
     # the threshold does not replace the BIC's charge for the parameters
     assert verdict([_finding("nonlinear_foundation", -5.0, 0.003)], noise) == "none"
 
@@ -269,6 +270,26 @@ def test_a_steady_hum_is_the_sensors_not_the_track_grids(cause, seed):
     else:
         assert d.verdict == "track_grid_resonance" and not is_steady(ringing, d.noise_mm)
         assert line["amplitude_mm"] < 4 * line["se_mm"]
+
+
+def test_the_mains_hum_at_the_sleeper_passing_frequency_is_not_the_sleepers():
+    # clean development seed 50: a freight train at 23 m/s; at a = 0.48 m the
+    # sleepers pass at 48 Hz, and the modulation takes up the generator's
+    # 2 um of 50 Hz hum (0.24 noise levels, BIC -31): beyond the line that is
+    # there before the train it explains nothing
+    from trackid.diagnose import beyond_steady_line_mm, explained_threshold_mm, is_steady
+
+    d, _ = diagnosed("clean", 50)
+    sleepers = d.finding("discrete_supports")
+    line = sleepers.steady_line
+    passing_hz = sleepers.parameters["speed_m_s"] / sleepers.parameters["spacing_m"]
+    assert sleepers.delta_bic < -10 and sleepers.explained_mm > explained_threshold_mm(
+        "discrete_supports", d.noise_mm)
+    assert abs(passing_hz - 50.0) < 4.0 and line["frequency_hz"] == pytest.approx(50.0, abs=0.5)
+    assert line["amplitude_mm"] == pytest.approx(0.002, rel=0.25)
+    assert beyond_steady_line_mm(sleepers) < 0.5 * sleepers.explained_mm
+    assert is_steady(sleepers, d.noise_mm) and "steady 49.9 Hz line" in sleepers.notes[-1]
+    assert d.verdict == "none"
 
 
 def test_a_steady_line_is_measured_in_the_quiet_samples():

@@ -108,12 +108,13 @@ MIN_DELTA_BIC = 10.0
 #: ground motion, the track grid's ringing) absorb up to 0.36 noise levels of
 #: a clean record with a BIC gain: for them this share.
 MIN_EXPLAINED_TO_NOISE = 0.4
-#: The sleepers' modulation absorbs up to 0.24 noise levels of a clean record.
-MIN_EXPLAINED_SLEEPERS = 0.3
 #: Extensions that never lowered a clean record's BIC by ``MIN_DELTA_BIC`` (a
 #: void, the stiffening support, an acceleration, the zero line's drift and
-#: its step: at best -4 on clean seeds 0-39, 0.15 noise levels) name an
-#: effect down to this share.
+#: its step: at best -4 on clean seeds 0-39, 0.15 noise levels; the sleepers'
+#: modulation beyond the mains hum, :func:`with_steady_line`: at most 0.12 on
+#: seeds 0-99, 5 and 15 um) name an effect down to this share. (Counted with
+#: the hum, the modulation took up to 0.24 of it at a sleeper-passing
+#: frequency of 48 Hz.)
 MIN_EXPLAINED_UNMATCHED = 0.2
 #: Half-length of the stiffening support about the sensor that the
 #: nonlinear_foundation extension models [m]: loads farther off hardly bend the
@@ -853,7 +854,7 @@ EXTENSIONS = {
                                 _base_motion_design),
     "discrete_supports": Model("discrete_supports", ("spacing_m",), _spacing_start, ((0.45, 0.8),),
                                _discrete_design, coefficients=("cos", "sin"), load_dependent=True,
-                               polish=3, min_explained=MIN_EXPLAINED_SLEEPERS),
+                               polish=3, min_explained=MIN_EXPLAINED_UNMATCHED),
     "track_grid_resonance": Model("track_grid_resonance", ("frequency_hz", "decay_s"),
                                   _resonance_start, ((15.0, 200.0), (0.003, 0.2)),
                                   _resonance_design, coefficients=("cos_mm", "sin_mm")),
@@ -1189,8 +1190,9 @@ class Finding:
     #: discrete_supports only, where a ringing shares its frequency
     #: (:func:`load_scaling_delta_bic`); NaN otherwise
     load_scaling_delta_bic: float = float("nan")
-    #: track_grid_resonance only: :func:`steady_line` at the ringing's frequency
-    #: (``frequency_hz``, ``amplitude_mm``, ``se_mm``); None otherwise
+    #: track_grid_resonance and discrete_supports only: :func:`steady_line` at
+    #: the ringing's or the modulation's frequency (``frequency_hz``,
+    #: ``amplitude_mm``, ``se_mm``); None otherwise
     steady_line: dict = None
     #: zero_line_step only: ``Context.zero_change`` (the change across the
     #: train, the sides' mean times and slopes) and the change the drift's fit
@@ -1256,8 +1258,27 @@ def beyond_steady_line_mm(finding):
     return rms_beyond(finding.explained_mm, line["amplitude_mm"] / np.sqrt(2.0))
 
 
+def with_steady_line(ctx, finding, frequency_hz, half_width_hz):
+    """``finding`` with the record's :func:`steady_line` near its frequency
+    [Hz], and a note where the finding is mostly that line (:func:`is_steady`).
+
+    A ringing and the sleepers' modulation are oscillations of the track,
+    there only while wheels pass; a line at their frequency already there
+    before the train is the sensor's.
+    """
+    f, amp, se = steady_line(ctx, frequency_hz, half_width_hz)
+    finding = replace(finding, steady_line={"frequency_hz": f, "amplitude_mm": amp, "se_mm": se})
+    if not is_steady(finding, ctx.noise_mm):
+        return finding
+    return replace(finding, notes=finding.notes + (
+        f"a steady {f:.1f} Hz line of {amp * 1e3:.1f} um amplitude is in the record before "
+        "the train arrives: the sensor's (mains hum, an amplifier's ripple), not the track, "
+        "which moves at this frequency only while wheels pass; beyond it the finding explains "
+        f"{beyond_steady_line_mm(finding) * 1e3:.1f} um RMS, under its threshold",))
+
+
 def is_steady(finding, noise_mm):
-    """The finding's ringing is mostly the sensor's steady line: beyond it
+    """The finding's oscillation is mostly the sensor's steady line: beyond it
     (:func:`beyond_steady_line_mm`) it explains less than its threshold,
     which it explains in all."""
     return bool(finding.explained_mm >= explained_threshold_mm(finding.cause, noise_mm)
@@ -1319,8 +1340,9 @@ def is_candidate(finding, noise_mm):
     """The finding lowers the BIC by ``MIN_DELTA_BIC``, explains at least
     its model's ``min_explained`` noise levels of RMS, its model's defining
     parameter (``Model.defining``) is two standard errors from zero and, if
-    a deflection [mm], beyond the noise; a ringing's explained RMS is
-    counted beyond the steady line the record shows before the train
+    a deflection [mm], beyond the noise; a ringing's or the sleepers'
+    modulation's explained RMS is counted beyond the steady line the record
+    shows before the train
     (:func:`beyond_steady_line_mm`); a step of the zero line shows across
     the train (:func:`step_confirmed`)."""
     name = EXTENSIONS[finding.cause].defining
@@ -1538,15 +1560,15 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
             seconds=sleepers.seconds + time.perf_counter() - t0)
     if ringing is not None:
         th = fits["track_grid_resonance"].parameters
-        f, amp, se = steady_line(ctx, th["frequency_hz"], spectral_half_width_hz(th["decay_s"]))
-        ringing = found["track_grid_resonance"] = replace(
-            ringing, steady_line={"frequency_hz": f, "amplitude_mm": amp, "se_mm": se})
-        if is_steady(ringing, ctx.noise_mm):
-            found["track_grid_resonance"] = replace(ringing, notes=ringing.notes + (
-                f"a steady {f:.1f} Hz line of {amp * 1e3:.1f} um amplitude is in the record before "
-                "the train arrives: the sensor's (mains hum, an amplifier's ripple), not the track "
-                "grid, which rings only while wheels pass; beyond it the ringing explains "
-                f"{beyond_steady_line_mm(ringing) * 1e3:.1f} um RMS, under its threshold",))
+        found["track_grid_resonance"] = with_steady_line(
+            ctx, found["track_grid_resonance"], th["frequency_hz"], spectral_half_width_hz(th["decay_s"]))
+    if sleepers is not None:
+        # the modulation runs at the sleeper-passing frequency v / a in time,
+        # under the basin's envelope exp(-|x| / L): a decay time of L / v
+        th = fits["discrete_supports"].parameters
+        found["discrete_supports"] = with_steady_line(
+            ctx, found["discrete_supports"], th["speed_m_s"] / th["spacing_m"],
+            spectral_half_width_hz(th["L_m"] / th["speed_m_s"]))
     findings = [found[c] for c in causes]
     # held-out axles only for the candidates: the others cannot win the verdict
     candidates = [i for i, f in enumerate(findings) if is_candidate(f, ctx.noise_mm)]
