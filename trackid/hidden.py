@@ -68,11 +68,11 @@ noise (a stiffening that barely engages, or engages under light and heavy
 wheels alike; a stiff track with little damping; pads stiff enough to smear
 the sleepers out) the correct verdict of a cautious diagnosis is ``none``.
 Below the threshold of the cause's extension (``Model.min_explained``: 0.2
-noise levels for the stiffening, 0.3 for the sleepers, 0.4 for damping) in
+noise levels for the stiffening and the sleepers, 0.4 for damping) in
 the README's 50-case table (seeds 100-149), measured against the record's
 twin without the cause (``SWITCHED_OFF``) where it has one: 19 of 50
 stiffening and 4 of 50 damped records at 5 um, 39 and 18 at 15 um; against
-the noise, 6 and 27 of 50 discrete-support records. A stiffening moves its
+the noise, 4 and 18 of 50 discrete-support records. A stiffening moves its
 record by 2.9-52 noise levels RMS, and the base fit's free loads and L take
 up all but 0-5.5 of them. The ranges are kept
 as they are met on track rather than narrowed to the detectable part; the
