@@ -623,12 +623,17 @@ def _template_residual(time, z, valid, passage):
     return residual, t, max(float(np.sum((y - y.mean()) ** 2)), 1e-300)
 
 
+def _explained(residual, theta, total):
+    """Share of the variance ``total`` that the lines explain at kinematics ``theta`` [-]."""
+    r = residual(theta)
+    return 1.0 - float(r @ r) / total
+
+
 def template_explained(time, z, valid, passage):
     """Share of the record's variance near ``passage`` that the train's
     elastic lines at its axle times explain (:func:`_template_residual`) [-]."""
     residual, _, total = _template_residual(time, z, valid, passage)
-    r = residual([passage.t_ref_s, passage.speed_m_s, passage.acceleration_m_s2])
-    return 1.0 - float(r @ r) / total
+    return _explained(residual, [passage.t_ref_s, passage.speed_m_s, passage.acceleration_m_s2], total)
 
 
 def refine_by_template(time, z, valid, passage, *, max_shift_m):
@@ -669,7 +674,8 @@ def refine_by_template(time, z, valid, passage, *, max_shift_m):
     # (a train that would stop before its last axle passes has NaN times: kept out too)
     if sol.success and explained >= MIN_REFINE_EXPLAINED and bool(np.all(moved <= max_shift_m)):
         return refined, explained
-    return passage, template_explained(time, z, valid, passage)
+    # the share at the start, from the same window (template_explained's)
+    return passage, _explained(residual, theta0, total)
 
 
 #: Consecutive axles closer than this may show one merged deflection peak [m]
