@@ -288,8 +288,46 @@ def test_the_mains_hum_at_the_sleeper_passing_frequency_is_not_the_sleepers():
     assert abs(passing_hz - 50.0) < 4.0 and line["frequency_hz"] == pytest.approx(50.0, abs=0.5)
     assert line["amplitude_mm"] == pytest.approx(0.002, rel=0.25)
     assert beyond_steady_line_mm(sleepers) < 0.5 * sleepers.explained_mm
-    assert is_steady(sleepers, d.noise_mm) and "steady 49.9 Hz line" in sleepers.notes[-1]
+    assert is_steady(sleepers, d.noise_mm) and "steady 49.8 Hz line" in sleepers.notes[-1]
     assert d.verdict == "none"
+
+
+def test_a_line_off_the_sleeper_passing_frequency_is_not_taken_from_the_sleepers():
+    # discrete-support seed 135: the sleepers pass at 57 Hz, the 50 Hz hum
+    # lies in the line's search window (its half-width about v/a), but the
+    # modulation's packets take up a third of the RMS of a line 7 Hz off:
+    # subtracting the line's whole RMS left 0.17 noise levels and no verdict
+    from trackid.diagnose import beyond_steady_line_mm, is_steady
+
+    d, _ = diagnosed("discrete_supports", 135)
+    sleepers = d.finding("discrete_supports")
+    line = sleepers.steady_line
+    passing_hz = sleepers.parameters["speed_m_s"] / sleepers.parameters["spacing_m"]
+    assert abs(passing_hz - 57.0) < 1.5 and line["frequency_hz"] == pytest.approx(50.0, abs=0.5)
+    assert line["absorbed_mm"] < 0.5 * line["amplitude_mm"] / np.sqrt(2)
+    assert beyond_steady_line_mm(sleepers) > 0.9 * sleepers.explained_mm
+    assert not is_steady(sleepers, d.noise_mm) and d.verdict == "discrete_supports"
+
+
+def test_a_line_is_taken_up_by_the_columns_at_its_own_frequency_only():
+    from types import SimpleNamespace
+    from trackid.diagnose import Model, line_absorbed_mm
+
+    t = np.arange(2400) / 2400.0
+    tone = lambda f: np.column_stack([np.cos(2 * np.pi * f * t), np.sin(2 * np.pi * f * t)])
+    basin = np.exp(-((t - 0.5) / 0.05) ** 2)[:, None]
+    model = Model("tone", ("frequency_hz",), None, ((15.0, 200.0),), lambda ctx, th, loads: (
+        basin, np.hstack([np.ones((t.size, 1)), tone(th["frequency_hz"])]), None))
+    ctx = SimpleNamespace(t_s=t, n=t.size, active=np.ones(1, bool))
+    fitted = SimpleNamespace(theta=np.array([0.7, 0.0, 30.0, 40.0]), loads_kN=np.ones(1))
+    taken = lambda f, se: line_absorbed_mm(model, ctx, fitted, {
+        "frequency_hz": f, "amplitude_mm": 0.002, "frequency_se_hz": se})
+    # a whole number of periods: the tone's own columns take up its RMS, A / sqrt 2
+    assert taken(40.0, 0.0) == pytest.approx(0.002 / np.sqrt(2), rel=1e-3)
+    assert taken(47.0, 0.0) < 1e-3 * 0.002
+    # a line whose frequency is uncertain is taken up as much as anywhere within 3 of its errors
+    assert taken(43.0, 0.2) < 0.2 * 0.002
+    assert taken(43.0, 1.0) == pytest.approx(0.002 / np.sqrt(2), rel=1e-3)
 
 
 def test_a_steady_line_is_measured_in_the_quiet_samples():
@@ -298,15 +336,22 @@ def test_a_steady_line_is_measured_in_the_quiet_samples():
 
     rng = np.random.default_rng(3)
     t = np.arange(720) / 2400.0                      # a 0.3 s lead-in
-    z = 0.004 * np.cos(2 * np.pi * 59.6 * t + 0.7) + rng.normal(0.0, 0.005, t.size)
-    f, amp, se = steady_line(SimpleNamespace(quiet_t_s=t, quiet_z_mm=z), 58.0, 1.0)
-    assert se == pytest.approx(0.005 * np.sqrt(2 / 720), rel=0.15)
-    assert f == pytest.approx(59.6, abs=0.5) and amp == pytest.approx(0.004, abs=3 * se)
+    hum = 0.004 * np.cos(2 * np.pi * 59.6 * t + 0.7)
+    errors = []
+    for k in range(20):
+        line = steady_line(SimpleNamespace(quiet_t_s=t, quiet_z_mm=hum + rng.normal(0.0, 0.005, t.size)),
+                           58.0, 1.0)
+        errors.append((line["frequency_hz"] - 59.6) / line["frequency_se_hz"])
+    assert line["se_mm"] == pytest.approx(0.005 * np.sqrt(2 / 720), rel=0.15)
+    assert line["amplitude_mm"] == pytest.approx(0.004, abs=3 * line["se_mm"])
+    # the frequency refined off the grid (0.26 Hz steps), within its Cramer-Rao bound
+    assert line["frequency_se_hz"] == pytest.approx(0.11, rel=0.3)
+    assert np.max(np.abs(errors)) < 3.5 and 0.5 < np.std(errors) < 1.6
     # noise alone: the strongest line of the window is a few standard errors
-    f, amp, se = steady_line(SimpleNamespace(quiet_t_s=t, quiet_z_mm=z - 0.004 * np.cos(
-        2 * np.pi * 59.6 * t + 0.7)), 58.0, 1.0)
-    assert amp < 4 * se
-    assert np.isnan(steady_line(SimpleNamespace(quiet_t_s=t[:100], quiet_z_mm=z[:100]), 58.0, 1.0)[1])
+    line = steady_line(SimpleNamespace(quiet_t_s=t, quiet_z_mm=rng.normal(0.0, 0.005, t.size)), 58.0, 1.0)
+    assert line["amplitude_mm"] < 4 * line["se_mm"]
+    assert np.isnan(steady_line(SimpleNamespace(quiet_t_s=t[:100], quiet_z_mm=hum[:100]), 58.0, 1.0)
+                    ["amplitude_mm"])
 
 
 def test_a_step_of_the_zero_line_is_found_where_it_happened():

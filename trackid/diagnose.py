@@ -111,10 +111,11 @@ MIN_EXPLAINED_TO_NOISE = 0.4
 #: Extensions that never lowered a clean record's BIC by ``MIN_DELTA_BIC`` (a
 #: void, the stiffening support, an acceleration, the zero line's drift and
 #: its step: at best -4 on clean seeds 0-39, 0.15 noise levels; the sleepers'
-#: modulation beyond the mains hum, :func:`with_steady_line`: at most 0.12 on
-#: seeds 0-99, 5 and 15 um) name an effect down to this share. (Counted with
-#: the hum, the modulation took up to 0.24 of it at a sleeper-passing
-#: frequency of 48 Hz.)
+#: modulation, which did so only where it took up the mains hum, beyond the
+#: part of the hum it takes up, :func:`with_steady_line`: on seeds 0-99, 5 and
+#: 15 um, at most 0.10 where it gains 10, 0.18 where not) name an effect down
+#: to this share. (Counted with the hum, the modulation took up to 0.24 of
+#: it at a sleeper-passing frequency of 48 Hz.)
 MIN_EXPLAINED_UNMATCHED = 0.2
 #: Half-length of the stiffening support about the sensor that the
 #: nonlinear_foundation extension models [m]: loads farther off hardly bend the
@@ -1127,26 +1128,70 @@ def steady_line(ctx, frequency_hz, half_width_hz):
     carrier amplifier's ripple), not the track's. The amplitude is fitted by
     least squares over the quiet samples (:func:`quiet_samples`) at
     frequencies within ``half_width_hz`` plus the quiet samples' own
-    resolution, 1 / duration, of ``frequency_hz``.
+    resolution, 1 / duration, of ``frequency_hz``; the strongest of that
+    grid is refined between its neighbours.
 
     Returns
     -------
-    frequency_hz, amplitude_mm, se_mm : float
-        The line's frequency [Hz] and amplitude [mm], and the amplitude's
-        standard error under white noise, noise sqrt(2 / n) [mm]; NaN
-        without quiet samples.
+    dict
+        ``frequency_hz`` [Hz] and ``amplitude_mm`` [mm] of the line; the
+        amplitude's standard error under white noise, noise sqrt(2 / n)
+        (``se_mm``) [mm], and the frequency's, the Cramer-Rao bound
+        sqrt(6) se / (2 pi A T) over the quiet samples' duration T
+        (``frequency_se_hz``) [Hz]; NaN without quiet samples.
     """
     t, z = ctx.quiet_t_s, ctx.quiet_z_mm
     if t.size < 200:
-        return float("nan"), float("nan"), float("nan")
+        return dict.fromkeys(("frequency_hz", "amplitude_mm", "se_mm", "frequency_se_hz"), float("nan"))
+
+    def amplitude(f):
+        X = np.column_stack([np.cos(2 * np.pi * f * t), np.sin(2 * np.pi * f * t)])
+        return float(np.hypot(*np.linalg.lstsq(X, z, rcond=None)[0]))
+
     width = half_width_hz + 1.0 / max(np.ptp(t), 1e-3)
     grid = np.linspace(frequency_hz - width, frequency_hz + width, 41)
-    amps = []
-    for f in grid:
-        X = np.column_stack([np.cos(2 * np.pi * f * t), np.sin(2 * np.pi * f * t)])
-        amps.append(float(np.hypot(*np.linalg.lstsq(X, z, rcond=None)[0])))
-    k = int(np.argmax(amps))
-    return float(grid[k]), amps[k], float(np.std(z) * np.sqrt(2.0 / t.size))
+    k = int(np.argmax([amplitude(f) for f in grid]))
+    step = grid[1] - grid[0]
+    f = optimize.minimize_scalar(lambda f: -amplitude(f), bounds=(grid[k] - step, grid[k] + step),
+                                 method="bounded", options={"xatol": 1e-3}).x
+    amp, se = amplitude(f), float(np.std(z) * np.sqrt(2.0 / t.size))
+    return {"frequency_hz": float(f), "amplitude_mm": amp, "se_mm": se,
+            "frequency_se_hz": float(np.sqrt(6.0) * se / (2 * np.pi * amp * np.ptp(t)))}
+
+
+def line_absorbed_mm(model, ctx, fitted, line, *, spread=3.0):
+    """RMS of a steady line [mm] that the extension's own columns take up, over its phase.
+
+    A sinusoid A cos(2 pi f t + phi) through the analysis samples, projected
+    onto the columns the extension adds to the base model's (the ringing's
+    packets, the sleepers' ripple; made orthogonal to the basins and the
+    offset), the square of the projection averaged over phi; the largest
+    for f within ``spread`` standard errors of the line's frequency (the
+    columns' spectrum has the fine structure of the train's axle pattern, a
+    fraction of a hertz). A packet model takes up a line at its own
+    frequency whole (A / sqrt 2 over the samples it covers) and one several
+    of its half-widths off hardly at all.
+
+    Parameters
+    ----------
+    model : Model
+    ctx : Context
+    fitted : ExtensionFit
+        The extension's fit: its parameters and loads set the columns.
+    line : dict
+        :func:`steady_line`.
+    """
+    th = dict(zip(BASE_PARAMS + model.params, fitted.theta))
+    A, E, _ = model.design(ctx, th, fitted.loads_kN)
+    held = np.hstack([A * ctx.active[None, :], E[:, :1]])
+    extra = E[:, 1:] - held @ np.linalg.lstsq(held, E[:, 1:], rcond=None)[0]
+    q = np.linalg.qr(extra)[0]
+    reach = spread * line["frequency_se_hz"]
+    taken = 0.0
+    for f in line["frequency_hz"] + np.linspace(-reach, reach, 2 * int(np.ceil(reach / 0.02)) + 1):
+        wt = 2 * np.pi * f * ctx.t_s
+        taken = max(taken, float(np.sum((q.T @ np.column_stack([np.cos(wt), np.sin(wt)])) ** 2)))
+    return float(line["amplitude_mm"] * np.sqrt(taken / (2 * ctx.n)))
 
 
 def holdout_rms(model, ctx, fitted):
@@ -1247,34 +1292,45 @@ def rms_beyond(rms, part):
 def beyond_steady_line_mm(finding):
     """RMS the finding explains beyond the sensor's steady line [mm].
 
-    Where :func:`steady_line` finds a line ``STEADY_LINE_SE`` standard errors
-    strong before the train arrives, the line would explain its RMS
-    (amplitude / sqrt 2) in the passage too, whatever the track does: the
-    finding's explained RMS less that, in quadrature. Else the explained RMS.
+    Where :func:`steady_line` finds a line before the train arrives
+    (:func:`is_strong`), it runs on through the passage, and the
+    extension explains of it what its columns take up
+    (:func:`line_absorbed_mm`), whatever the track does: the finding's
+    explained RMS less that, in quadrature. Else the explained RMS.
     """
     line = finding.steady_line
-    if line is None or not line["amplitude_mm"] > STEADY_LINE_SE * line["se_mm"]:
+    if not is_strong(line):
         return finding.explained_mm
-    return rms_beyond(finding.explained_mm, line["amplitude_mm"] / np.sqrt(2.0))
+    return rms_beyond(finding.explained_mm, line["absorbed_mm"])
 
 
-def with_steady_line(ctx, finding, frequency_hz, half_width_hz):
+def with_steady_line(ctx, finding, fitted, frequency_hz, half_width_hz):
     """``finding`` with the record's :func:`steady_line` near its frequency
-    [Hz], and a note where the finding is mostly that line (:func:`is_steady`).
+    [Hz] and what the extension's fit ``fitted`` takes up of it
+    (:func:`line_absorbed_mm`), and a note where the finding is mostly that
+    line (:func:`is_steady`).
 
     A ringing and the sleepers' modulation are oscillations of the track,
     there only while wheels pass; a line at their frequency already there
     before the train is the sensor's.
     """
-    f, amp, se = steady_line(ctx, frequency_hz, half_width_hz)
-    finding = replace(finding, steady_line={"frequency_hz": f, "amplitude_mm": amp, "se_mm": se})
+    line = steady_line(ctx, frequency_hz, half_width_hz)
+    line["absorbed_mm"] = (line_absorbed_mm(EXTENSIONS[finding.cause], ctx, fitted, line)
+                           if is_strong(line) else float("nan"))
+    finding = replace(finding, steady_line=line)
     if not is_steady(finding, ctx.noise_mm):
         return finding
     return replace(finding, notes=finding.notes + (
-        f"a steady {f:.1f} Hz line of {amp * 1e3:.1f} um amplitude is in the record before "
-        "the train arrives: the sensor's (mains hum, an amplifier's ripple), not the track, "
-        "which moves at this frequency only while wheels pass; beyond it the finding explains "
-        f"{beyond_steady_line_mm(finding) * 1e3:.1f} um RMS, under its threshold",))
+        f"a steady {line['frequency_hz']:.1f} Hz line of {line['amplitude_mm'] * 1e3:.1f} um "
+        "amplitude is in the record before the train arrives: the sensor's (mains hum, an "
+        "amplifier's ripple), not the track, which moves at this frequency only while wheels "
+        f"pass; the fit takes up {line['absorbed_mm'] * 1e3:.1f} um RMS of it, and beyond it "
+        f"explains {beyond_steady_line_mm(finding) * 1e3:.1f} um RMS, under its threshold",))
+
+
+def is_strong(line):
+    """The :func:`steady_line` is ``STEADY_LINE_SE`` standard errors strong: the sensor's."""
+    return bool(line is not None and line["amplitude_mm"] > STEADY_LINE_SE * line["se_mm"])
 
 
 def is_steady(finding, noise_mm):
@@ -1561,14 +1617,15 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
     if ringing is not None:
         th = fits["track_grid_resonance"].parameters
         found["track_grid_resonance"] = with_steady_line(
-            ctx, found["track_grid_resonance"], th["frequency_hz"], spectral_half_width_hz(th["decay_s"]))
+            ctx, found["track_grid_resonance"], fits["track_grid_resonance"], th["frequency_hz"],
+            spectral_half_width_hz(th["decay_s"]))
     if sleepers is not None:
         # the modulation runs at the sleeper-passing frequency v / a in time,
         # under the basin's envelope exp(-|x| / L): a decay time of L / v
         th = fits["discrete_supports"].parameters
         found["discrete_supports"] = with_steady_line(
-            ctx, found["discrete_supports"], th["speed_m_s"] / th["spacing_m"],
-            spectral_half_width_hz(th["L_m"] / th["speed_m_s"]))
+            ctx, found["discrete_supports"], fits["discrete_supports"],
+            th["speed_m_s"] / th["spacing_m"], spectral_half_width_hz(th["L_m"] / th["speed_m_s"]))
     findings = [found[c] for c in causes]
     # held-out axles only for the candidates: the others cannot win the verdict
     candidates = [i for i, f in enumerate(findings) if is_candidate(f, ctx.noise_mm)]
