@@ -338,7 +338,7 @@ def test_a_steady_line_is_measured_in_the_quiet_samples():
     t = np.arange(720) / 2400.0                      # a 0.3 s lead-in
     hum = 0.004 * np.cos(2 * np.pi * 59.6 * t + 0.7)
     errors = []
-    for k in range(20):
+    for _ in range(20):
         line = steady_line(SimpleNamespace(quiet_t_s=t, quiet_z_mm=hum + rng.normal(0.0, 0.005, t.size)),
                            58.0, 1.0)
         errors.append((line["frequency_hz"] - 59.6) / line["frequency_se_hz"])
