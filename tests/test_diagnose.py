@@ -747,8 +747,13 @@ def test_a_ringing_at_the_sleeper_passing_frequency_is_named_discrete_supports()
         == "track_grid_resonance"
     assert verdict([sleepers, replace(ring, delta_bic=-900.0)], 0.01) == "track_grid_resonance"
     # a spacing on the bound of its range is no sleeper spacing found
-    assert verdict([replace(sleepers, parameters={"spacing_m": 0.8, "speed_m_s": 40.8}), ring],
-                   0.01) == "track_grid_resonance"
+    # where least_squares leaves it too: a hair inside (discrete seed 106 of the table)
+    for spacing in (0.8, 0.7999999999, 0.45 + 1e-10):
+        at_bound = {"spacing_m": spacing, "speed_m_s": 51.0 * spacing}
+        assert verdict([replace(sleepers, parameters=at_bound), ring], 0.01) == "track_grid_resonance"
+    # a spacing a millimetre inside is one found
+    inside = {"spacing_m": 0.799, "speed_m_s": 51.0 * 0.799}
+    assert verdict([replace(sleepers, parameters=inside), ring], 0.01) == "discrete_supports"
 
 
 def test_how_the_modulation_scales_with_the_loads_names_sleepers_or_track_grid():
