@@ -1416,9 +1416,9 @@ def at_sleeper_passing(ringing, discrete):
     a = discrete.parameters["spacing_m"]
     lo, hi = EXTENSIONS["discrete_supports"].bounds[0]
     passing_hz = discrete.parameters["speed_m_s"] / a
-    # least_squares ends a hair inside a bound it runs into (0.7999999999 m)
-    on_bound = np.isclose(a, lo, rtol=1e-6, atol=0.0) or np.isclose(a, hi, rtol=1e-6, atol=0.0)
-    return (lo < a < hi and not on_bound
+    # within 1e-6 of a bound is on it: least_squares ends a hair inside a
+    # bound it runs into (0.7999999999 m)
+    return (lo * (1 + 1e-6) < a < hi * (1 - 1e-6)
             and abs(ringing.parameters["frequency_hz"] / passing_hz - 1.0) <= SLEEPER_PASSING_TOLERANCE)
 
 
