@@ -13,8 +13,9 @@ def test_fit_benchmark_runs_and_agrees_with_scipy(capsys):
     assert diff < 1.0
 
 
-def test_diagnose_benchmark_runs_against_the_dense_baseline(capsys):
-    bench.bench_diagnose(vehicles=1)
+def test_diagnose_benchmark_runs_against_all_samples(capsys):
+    # 5 vehicles, 20 axles: more than COARSE_AXLES, so the spread bogies are used
+    bench.bench_diagnose(vehicles=5)
     out = capsys.readouterr().out
-    assert "ICE1-1: 4 axles" in out and "ratio every axle / near" in out
+    assert "ICE1-5: 20 axles" in out and "ratio all samples / spread bogies" in out
     assert out.split("same verdict")[1].split()[0] == "True"

@@ -890,3 +890,23 @@ def test_the_table_counts_each_cause_against_its_own_threshold():
     assert ("hanging_sleepers at 5um: 1 of the other verdicts (discrete_supports) list void_zone "
             "among their candidate findings." in rows)
     assert any(r.startswith("hanging_sleepers at 5um: in 1 correct verdicts") for r in rows)
+
+
+def test_a_long_train_picks_its_starts_on_spread_bogies():
+    from trackid.diagnose import _bogie_index, context_from_fit, spread_bogies
+    rec, train, _ = hidden_cause_record("clean", seed=300, noise=QUIET, sizes={"vehicles": 5})
+    ctx = context_from_fit(fit_record(rec, train))
+    loads = np.full(ctx.offsets_m.size, 80.0)
+    assert ctx.active.sum() == 20
+    assert spread_bogies(ctx, loads, 20) is None
+    sub = spread_bogies(ctx, loads, 16)
+    bogie = _bogie_index(ctx.offsets_m)
+    kept = np.unique(bogie[sub.active])
+    # at most 16 axles, whole bogies, the first and the last among them
+    assert sub.active.sum() <= 16 and kept[0] == 0 and kept[-1] == bogie.max()
+    assert set(np.flatnonzero(sub.active)) == set(np.flatnonzero(np.isin(bogie, kept)))
+    per_axle = lambda c: np.bincount(c.nearest, minlength=ctx.offsets_m.size)
+    assert np.array_equal(per_axle(sub)[sub.active], per_axle(ctx)[sub.active])
+    assert per_axle(sub)[~sub.active].sum() == 0
+    # the axles left out enter with the loads given
+    assert np.array_equal(sub.known_loads_kN, loads) and ctx.known_loads_kN is None

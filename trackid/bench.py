@@ -179,27 +179,33 @@ def bench_void(repeat=1):
 
 
 def bench_diagnose(repeat=1, vehicles=14):
-    """Diagnose a whole train's hidden-cause record (clean seed 300: an ICE 1,
+    """Diagnose a whole train's hidden-cause record (void seed 300: an ICE 1,
     56 axles at 31.7 m/s, 2400 Hz, with ``vehicles=14``) and, as the baseline,
-    the same with every axle evaluated at every sample (``REACH`` infinite)."""
+    the same with every refinement made on all samples (``COARSE_AXLES``
+    infinite: no spread bogies)."""
     from unittest import mock
 
     from . import diagnose as diag
     from .hidden import hidden_cause_record
     from .identify import fit_record
 
-    record, train, _ = hidden_cause_record("clean", seed=300, sizes={"vehicles": vehicles})
+    record, train, truth = hidden_cause_record("void_zone", seed=300, sizes={"vehicles": vehicles})
     fit = fit_record(record, train)
     n = diag.context_from_fit(fit).n
-    t_near, d = best_of(lambda: diag.diagnose(fit), repeat)
-    with mock.patch.object(diag, "REACH", np.inf):
-        t_dense, dense = best_of(lambda: diag.diagnose(fit), repeat)
-    rows = [("record", f"clean seed 300, {train.id}: {train.n_axles} axles, {record.time.size} samples, "
+    t_spread, d = best_of(lambda: diag.diagnose(fit), repeat)
+    with mock.patch.object(diag, "COARSE_AXLES", np.inf):
+        t_all, every = best_of(lambda: diag.diagnose(fit), repeat)
+    depth = lambda x: x.finding("void_zone").parameters["z_void_mm"]
+    rms = [(f.rms_after_mm, every.finding(f.cause).rms_after_mm) for f in d.findings]
+    rows = [("record", f"void seed 300, {train.id}: {train.n_axles} axles, {record.time.size} samples, "
                        f"{n} analysed"),
-            ("diagnose, near axles only", f"{t_near:.1f} s (void {d.finding('void_zone').seconds:.1f} s)"),
-            ("diagnose, every axle (baseline)", f"{t_dense:.1f} s (void {dense.finding('void_zone').seconds:.1f} s)"),
-            ("ratio every axle / near", f"{t_dense / t_near:.2f}"),
-            ("same verdict", str(d.verdict == dense.verdict))]
+            ("diagnose, spread bogies first", f"{t_spread:.1f} s (void {d.finding('void_zone').seconds:.1f} s)"),
+            ("diagnose, all samples (baseline)", f"{t_all:.1f} s (void {every.finding('void_zone').seconds:.1f} s)"),
+            ("ratio all samples / spread bogies", f"{t_all / t_spread:.2f}"),
+            ("same verdict", str(d.verdict == every.verdict)),
+            ("void depth, spread / all / truth", f"{depth(d):.3f} / {depth(every):.3f} / {truth['z_void_mm']:.3f} mm"),
+            ("largest finding RMS, spread / all - 1", f"{max(a / b - 1 for a, b in rms):+.4f}"),
+            ("smallest finding RMS, spread / all - 1", f"{min(a / b - 1 for a, b in rms):+.4f}")]
     print_rows(rows)
 
 

@@ -146,6 +146,12 @@ SIDES_CHI2 = 9.21
 #: section 3). Clean records leave at most 0.36 (the README's table, 100 at
 #: two noise levels).
 UNEXPLAINED_NOISE_LEVELS = 1.0
+#: A load-dependent model (contact states solved at every sample) picks its
+#: start and makes its first refinement on the samples of at most this many
+#: axles, evenly spread bogies, where the record has more
+#: (:func:`spread_bogies`): every axle crosses the same support, and a whole
+#: train's 56 axles cost a void fit hundreds of evaluations of 60 ms each.
+COARSE_AXLES = 16
 #: The named causes of DESIGN.md section 4, in its order.
 CAUSES = ("foundation_damping", "void_zone", "discrete_supports", "track_grid_resonance",
           "nonlinear_foundation", "sensor_base_motion", "speed_change", "baseline_drift",
@@ -302,6 +308,30 @@ def context_from_fit(fit, *, channel=None, margin_m=ANALYSIS_MARGIN_M,
                    (float(times.min()), float(times.max())), fs, nearest[rows], upper,
                    quiet_t_s=quiet_t, quiet_z_mm=quiet_z * 1e3,
                    zero_change=_zero_change(t, z, rel))
+
+
+def spread_bogies(ctx, loads_kN, max_axles):
+    """The context restricted to evenly spread bogies, the first and the last
+    among them, with at most ``max_axles`` active axles; None where it has no more.
+
+    Parameters
+    ----------
+    ctx : Context
+    loads_kN : numpy.ndarray
+        Loads of every axle, passage order [kN]: the axles left out have no
+        samples, and their basins' tails are modelled with these.
+    max_axles : int or float
+        Active axles to keep at most.
+    """
+    active = np.flatnonzero(ctx.active)
+    if active.size <= max_axles:
+        return None
+    bogie = _bogie_index(ctx.offsets_m)
+    bogies = np.unique(bogie[active])
+    n = max(2, bogies.size * max_axles // active.size)
+    keep = bogies[np.unique(np.round(np.linspace(0, bogies.size - 1, n)).astype(int))]
+    return replace(ctx, known_loads_kN=np.asarray(loads_kN, float)).subset(
+        np.isin(bogie[ctx.nearest], keep))
 
 
 def _zero_change(t, z, rel):
@@ -979,6 +1009,12 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
     Returns
     -------
     ExtensionFit
+
+    Notes
+    -----
+    A load-dependent model on a record of more than ``COARSE_AXLES`` active
+    axles refines the starts that its grid picks on the samples of
+    :func:`spread_bogies` only, and the best of them on all samples.
     """
     s = ctx.start
     fits = fits or {}
@@ -1003,13 +1039,21 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
     loads = s["state_loads_kN"]
     # the L of the models this one contains, so that it starts where they ended
     nested_L = tuple(fits[c].parameters["L_m"] for c in model.nests if c in fits)
+    coarse = (None if theta0 is not None or not model.load_dependent
+              else spread_bogies(ctx, loads, COARSE_AXLES))
+
+    def refine(x0, on, nfev, state_loads):
+        def fun(y):
+            full = x0.copy()
+            full[free] = y
+            return _evaluate(model, on, full, state_loads)[0]
+        return optimize.least_squares(fun, x0[free], bounds=(lo[free], hi[free]), x_scale="jac",
+                                      diff_step=1e-4, method="trf", max_nfev=nfev)
+
     x = None
     # a load-dependent design is refitted once with the loads of the first pass
     for k in range(2 if model.load_dependent else 1):
-        def fun(y, loads=loads):
-            full = x0.copy()
-            full[free] = y
-            return _evaluate(model, ctx, full, loads)[0]
+        nfev = max_nfev if k == 0 else max(max_nfev // 2, 5)
         if x is not None:
             starts = [x]
         elif theta0 is not None:
@@ -1022,16 +1066,13 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
         if len(starts) > 1:   # a coarse grid of the extra parameters picks the starts
             cost = [float(np.sum(_evaluate(model, ctx, z, loads)[0] ** 2)) for z in starts]
             starts = [starts[i] for i in polished_starts(cost, [z[0] for z in starts], model.polish)]
-        best = None
-        for x0 in starts:
-            res = optimize.least_squares(fun, x0[free], bounds=(lo[free], hi[free]), x_scale="jac",
-                                         diff_step=1e-4, method="trf",
-                                         max_nfev=max_nfev if k == 0 else max(max_nfev // 2, 5))
-            if best is None or res.cost < best[1].cost:
-                best = (x0, res)
-        x0, res = best
+        on = coarse if k == 0 and coarse is not None else ctx
+        x0, res = min(((x0, refine(x0, on, nfev, loads)) for x0 in starts), key=lambda p: p[1].cost)
         x = x0.copy()
         x[free] = res.x
+        if on is not ctx:     # from the best refinement on part of a long train, on all of it
+            res = refine(x, ctx, nfev, loads)
+            x[free] = res.x
         r, loads, coef, pred = _evaluate(model, ctx, x, loads)
     names = BASE_PARAMS + model.params
     se = np.zeros(x.size)
