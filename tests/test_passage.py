@@ -209,3 +209,15 @@ def test_merged_freight_bogies_are_timed_by_the_trains_elastic_lines():
     assert fit.passage.speed_m_s == pytest.approx(truth["speed_m_s"], rel=0.002)
     assert abs(fit.passage.acceleration_m_s2) < 0.05
     assert fit.warnings == ()
+
+
+def test_the_template_line_of_a_train_is_the_sum_of_its_axles_lines():
+    from trackid.elastic import shape_function
+    from trackid.passage import train_line
+    rng = np.random.default_rng(3)
+    offsets = np.sort(rng.uniform(0.0, 400.0, 56))
+    s = np.arange(30000) * 0.0132 - 2.25
+    dense = shape_function(s[:, None] - offsets[None, :], 0.75).sum(axis=1)
+    assert np.abs(train_line(s, offsets, 0.75) - dense).max() < 1e-12
+    # within 3 L only, the tails are missing: the reach is what makes it exact
+    assert np.abs(train_line(s, offsets, 0.75, reach=3.0) - dense).max() > 1e-3

@@ -488,6 +488,32 @@ TEMPLATE_L_M = 0.75
 TEMPLATE_REACH_M = 3.0 * TEMPLATE_L_M
 
 
+def train_line(s_m, offsets_m, L_m, reach=32.0):
+    """Sum of the shape functions of Eq. (9) of axles at ``offsets_m``, at ``s_m`` [-].
+
+    Each axle's line is evaluated within ``reach`` L of it only (beyond, it
+    is below e^-32 of its peak): a whole train's 56 axles over its 30 000
+    samples cost each speed of the template's grid 38 ms when every axle was
+    evaluated at every sample.
+
+    Parameters
+    ----------
+    s_m : numpy.ndarray
+        Positions along the train, ascending [m].
+    offsets_m : array_like
+        Axle positions on the same axis [m].
+    L_m : float
+        Characteristic length [m].
+    reach : float
+        Evaluated within this many L of each axle [-].
+    """
+    g = np.zeros(len(s_m))
+    for o in offsets_m:
+        i0, i1 = np.searchsorted(s_m, [o - reach * L_m, o + reach * L_m])
+        g[i0:i1] += shape_function(s_m[i0:i1] - o, L_m)
+    return g
+
+
 def match_train_template(time, z, valid, axle_positions_m, *, record_span_s, speed_m_s=None,
                          source="<record>", train_name="the train", direction=None):
     """Match the train by correlating its elastic lines with the record.
@@ -533,7 +559,7 @@ def match_train_template(time, z, valid, axle_positions_m, *, record_span_s, spe
         s = np.arange(int((offsets[-1] + 2 * margin) / (v * dt)) + 1) * v * dt - margin
         if len(s) >= len(zf):
             return None
-        g = shape_function(s[:, None] - offsets[None, :], TEMPLATE_L_M).sum(axis=1)
+        g = train_line(s, offsets, TEMPLATE_L_M)
         c = signal.correlate(zf, g, mode="valid", method="fft")
         k = int(np.argmax(c))
         return max(c[k], 0.0) ** 2 / (g @ g), float(time[0] + k * dt + margin / v)
