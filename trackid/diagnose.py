@@ -146,11 +146,11 @@ SIDES_CHI2 = 9.21
 #: section 3). Clean records leave at most 0.36 (the README's table, 100 at
 #: two noise levels).
 UNEXPLAINED_NOISE_LEVELS = 1.0
-#: A load-dependent model (contact states solved at every sample) picks its
-#: start and makes its first refinement on the samples of at most this many
-#: axles, evenly spread bogies, where the record has more
-#: (:func:`spread_bogies`): every axle crosses the same support, and a whole
-#: train's 56 axles cost a void fit hundreds of evaluations of 60 ms each.
+#: A load-dependent model (contact states solved at every sample) refines the
+#: starts its grid picks on the samples of at most this many axles, evenly
+#: spread bogies, where the record has more (:func:`spread_bogies`), and only
+#: the best of them on all samples: every axle crosses the same support, and
+#: a whole train's 56 axles cost a void fit about 1000 evaluations of 60 ms.
 COARSE_AXLES = 16
 #: The named causes of DESIGN.md section 4, in its order.
 CAUSES = ("foundation_damping", "void_zone", "discrete_supports", "track_grid_resonance",

@@ -492,9 +492,9 @@ def train_line(s_m, offsets_m, L_m, reach=32.0):
     """Sum of the shape functions of Eq. (9) of axles at ``offsets_m``, at ``s_m`` [-].
 
     Each axle's line is evaluated within ``reach`` L of it only (beyond, it
-    is below e^-32 of its peak): a whole train's 56 axles over its 30 000
-    samples cost each speed of the template's grid 38 ms when every axle was
-    evaluated at every sample.
+    is below e^-32 of its peak): with every axle evaluated at every sample, a
+    whole train's 56 axles over its 30 000 samples cost each speed of the
+    template's grid 38 ms, about 40 times as much.
 
     Parameters
     ----------
