@@ -54,6 +54,18 @@ def test_bspline_coupling_reproduces_linear_fields_and_derivatives(x):
 
 # --- statics ---------------------------------------------------------------------------
 
+def test_a_point_on_a_node_couples_to_the_nodes_about_it():
+    # the grid and the wheel of discrete-support seed 106 at 5 m/s: x0 + dx less
+    # x0, over dx, rounds to 1 - 5e-15, and the wheel entering the window at
+    # x_rail[1] was coupled to node -1 (an empty slice, an IndexError)
+    x0, dx = -15.84409367150711, 0.0496680052398342
+    x = x0 + dx * np.arange(-2, 3)[3]
+    assert (x - x0) / dx < 1.0
+    first, w = beam.bspline_weights(np.array([x]), x0=x0, dx=dx)
+    assert first[0] == 0
+    assert w[0] == pytest.approx([1 / 6, 4 / 6, 1 / 6, 0.0])
+
+
 def test_static_solution_is_the_elastic_line_of_eq_7_to_9_with_second_order_convergence():
     errors = []
     for dx in (0.2, 0.1, 0.05):

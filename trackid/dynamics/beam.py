@@ -105,6 +105,10 @@ def bspline_weights(x, *, x0, dx, derivative=0):
     weights : numpy.ndarray, shape x.shape + (4,)
     """
     s = (np.asarray(x, float) - x0) / dx
+    # a point on a node is on it: x0 + k dx less x0, over dx, can round to
+    # k - 5e-15, and the floor would then couple it to a node before the
+    # grid's first (a wheel entering the window at x_rail[1])
+    s = np.where(np.abs(s - np.rint(s)) < 1e-9, np.rint(s), s)
     j = np.floor(s).astype(int)
     t = (s - j)[..., None]
     if derivative == 0:
