@@ -378,7 +378,7 @@ def where_near(x, reach, f, *args):
 
 
 #: Distance, in decay lengths, beyond which an axle's share is dropped (:func:`where_near`).
-REACH = 32.0
+REACH = elastic.NEGLIGIBLE_DECAY_LENGTHS
 
 
 def elastic_columns(rel_m, L_m, ei):

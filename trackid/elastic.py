@@ -12,6 +12,10 @@ References
 """
 import numpy as np
 
+#: Decay lengths beyond which a line of Eq. (9) (or a packet dying as
+#: exp(-|t|/T)) is left out of a sum: its envelope is below e^-32 (1e-14) of its peak.
+NEGLIGIBLE_DECAY_LENGTHS = 32.0
+
 
 def shape_function(x, L):
     r"""Shape function of the elastic line, Eq. (9).

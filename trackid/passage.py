@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 from scipy import optimize, signal
 
-from .elastic import shape_function
+from .elastic import NEGLIGIBLE_DECAY_LENGTHS, shape_function
 from .record import RecordError
 
 #: Half-width of the fit windows in multiples of L: the first zero of eta,
@@ -488,13 +488,15 @@ TEMPLATE_L_M = 0.75
 TEMPLATE_REACH_M = 3.0 * TEMPLATE_L_M
 
 
-def train_line(s_m, offsets_m, L_m, reach=32.0):
+def train_line(s_m, offsets_m, L_m, reach=NEGLIGIBLE_DECAY_LENGTHS):
     """Sum of the shape functions of Eq. (9) of axles at ``offsets_m``, at ``s_m`` [-].
 
     Each axle's line is evaluated within ``reach`` L of it only (beyond, it
     is below e^-32 of its peak): with every axle evaluated at every sample, a
     whole train's 56 axles over its 30 000 samples cost each speed of the
-    template's grid 38 ms, about 40 times as much.
+    template's grid 38 ms, about 40 times as much. (A mask over the dense
+    grid, as :func:`trackid.diagnose.where_near` makes, costs 4 times as much
+    as these slices, which the sorted positions allow.)
 
     Parameters
     ----------
