@@ -575,7 +575,7 @@ def test_hanging_sleepers_are_named_a_void_zone_with_their_gap():
 
 
 def test_the_series_damping_of_pad_and_ballast_is_the_impedance_at_low_frequency():
-    from trackid.hidden import series_damping
+    from trackid.dynamics.discrete import series_damping
     kp, cp, kb, cb = 150e6, 60e3, 60e6, 250e3
     w = 2 * np.pi * 0.5          # rad/s, far below the pad's and the ballast's corners
     z = 1.0 / (1.0 / (kp + 1j * w * cp) + 1.0 / (kb + 1j * w * cb))
@@ -691,6 +691,27 @@ def test_the_base_fit_takes_up_nearly_all_of_a_stiffening():
     left = np.sqrt(d.base.rms_mm ** 2 - twin_base_rms_mm("nonlinear_foundation", 101, "5um") ** 2)
     assert hidden * 1e3 > 5 * d.noise_mm
     assert 0.05 * d.noise_mm < left < 0.2 * d.noise_mm
+
+
+def test_the_twin_of_a_discrete_support_record_smears_its_sleepers():
+    # discrete seed 0 (sleepers 0.72 m apart): its twin runs the same train
+    # over the same supports per metre, pads' damping included, without the
+    # sleepers; the base fit leaves 1.3 noise levels beyond the twin's RMS,
+    # less than the 1.5 beyond the noise, which also counts the passage's
+    # dynamics and the pads' damping
+    from trackid.diagnose_table import twin_base_rms_mm
+    from trackid.hidden import SWITCHED_OFF
+    rec, train, truth = hidden_cause_record("discrete_supports", seed=0)
+    twin, _, twin_truth = hidden_cause_record("discrete_supports", seed=0,
+                                              sizes=SWITCHED_OFF["discrete_supports"])
+    assert twin_truth == {**truth, "spacing_m": 0.0, "pad_stiffness_MN_per_m": 0.0,
+                          "pad_damping_kN_s_per_m": 0.0}
+    quiet = rec.time < rec.time[0] + 0.3
+    assert np.array_equal(rec.channels["deflection"][quiet], twin.channels["deflection"][quiet])
+    d = diagnose(fit_record(rec, train), causes=(), holdout=False)
+    beyond_twin = np.sqrt(d.base.rms_mm ** 2 - twin_base_rms_mm("discrete_supports", 0, "5um") ** 2)
+    beyond_noise = np.sqrt(d.base.rms_mm ** 2 - d.noise_mm ** 2)
+    assert 1.0 * d.noise_mm < beyond_twin < 0.9 * beyond_noise
 
 
 def test_a_longer_train_changes_only_the_train():

@@ -17,10 +17,7 @@ P = DISCRETE_TRACK_PARAMETERS
 
 def scaled_track(a, **kw):
     """The discrete track with spacing a and the same stiffness and mass per metre."""
-    f = a / P["sleeper_spacing"]
-    return DiscreteSupportTrack.from_parameters(
-        P, sleeper_spacing=a, pad_stiffness=P["pad_stiffness"] * f,
-        ballast_stiffness=P["ballast_stiffness"] * f, sleeper_mass=P["sleeper_mass"] * f, **kw)
+    return DiscreteSupportTrack.from_parameters(P, **kw).at_spacing(a)
 
 
 def test_discrete_supports_reduce_to_the_one_beam_line_as_the_spacing_goes_to_zero():
@@ -33,6 +30,33 @@ def test_discrete_supports_reduce_to_the_one_beam_line_as_the_spacing_goes_to_ze
         errors.append(np.abs(u - ref).max() / ref.max())
     assert errors[0] > 3e-3                       # at a = 0.6 m the supports show
     assert errors[-1] < 2e-4 and errors[0] > errors[1] > errors[2]
+
+
+def test_the_smeared_one_beam_track_is_the_limit_of_damped_sleepers_in_a_passage():
+    # the twin of a discrete-support record: the same supports per metre with
+    # the pads' and the ballast's dashpots in series (to first order in
+    # frequency); a passage at 30 m/s over sleepers 0.1 m apart follows it,
+    # and it would not with another damping
+    from dataclasses import replace
+    from trackid.dynamics import simulate_passage
+    from trackid.dynamics.foundation import BilinearFoundation
+    from trackid.hidden import leading_vehicles
+    from trackid.trains import load_train
+    train = leading_vehicles(load_train("RBDe560"), 1)
+
+    def misfit(track, beam):
+        z = [simulate_passage(t, train, speed_m_s=30.0, dt=4e-4).deflection_m[:, 0] for t in (track, beam)]
+        return np.abs(z[0] - z[1]).max() / np.abs(z[1]).max()
+
+    damped = DiscreteSupportTrack.from_parameters(P, pad_damping=80e3, ballast_damping=120e3)
+    fine = damped.at_spacing(0.1)
+    beam = fine.equivalent_one_beam()
+    assert beam.foundation.modulus_at(0.0) == pytest.approx(damped.support_modulus)
+    assert beam.mass_per_length == pytest.approx(P["rail_mass_per_length"] + P["sleeper_mass"] / 0.6)
+    assert misfit(fine, beam) < 3e-3
+    assert misfit(damped, damped.equivalent_one_beam()) > 1e-2          # at 0.6 m the sleepers show
+    for c in (0.0, fine.ballast_damping / 0.1, 2 * fine.support_damping):
+        assert misfit(fine, replace(beam, foundation=BilinearFoundation(fine.support_modulus, c))) > 1e-2
 
 
 def test_sleeper_force_next_to_voided_sleepers_rises_with_their_number():

@@ -41,7 +41,11 @@ reveals) unless the hidden cause is ``foundation_damping``. The causes:
     another effect than the one hidden).
 ``discrete_supports``
     the two-layer track at sleeper spacing 0.55-0.75 m, pads 60-300 MN/m
-    with 40-100 kN s/m of damping.
+    with 40-100 kN s/m of damping. ``sizes={"spacing_m": a}`` sets the
+    same track per metre on sleepers a apart
+    (:meth:`~trackid.dynamics.discrete.DiscreteSupportTrack.at_spacing`);
+    a = 0 is the record's twin, the supports smeared along the rail
+    (:meth:`~trackid.dynamics.discrete.DiscreteSupportTrack.equivalent_one_beam`).
 ``track_grid_resonance``
     the two-layer track whose sleepers carry the ballast that moves with
     them (:func:`track_grid`), set ringing by the wheels rolling over a random
@@ -91,7 +95,7 @@ from scipy import linalg
 from . import elastic
 from .dynamics import OneBeamTrack, simulate_passage, void_zone
 from .dynamics.discrete import (DISCRETE_TRACK_PARAMETERS, DiscreteSupportTrack,
-                                StiffeningFoundationTrack)
+                                StiffeningFoundationTrack, series_damping)
 from .dynamics.irregularity import random_profile
 from .dynamics.track import general_band
 from .params import EI_UIC60, TRACK_PARAMETERS
@@ -115,6 +119,7 @@ SIZES = {"foundation_damping": ("damping_MN_s_per_m2",),
          "void_zone": ("z_void_mm", "length_m", "centre_m"),
          "hanging_sleepers": ("z_void_mm", "sleepers_hanging"),
          "nonlinear_foundation": ("stiffening_ratio",),
+         "discrete_supports": ("spacing_m",),
          "speed_change": ("acceleration_m_s2",),
          "baseline_drift": ("drift_across_passage_mm",),
          "zero_line_step": ("step_mm",)}
@@ -127,7 +132,8 @@ SWITCHED_OFF = {"foundation_damping": {"damping_MN_s_per_m2": 0.0},
                 "nonlinear_foundation": {"stiffening_ratio": 0.0},
                 "speed_change": {"acceleration_m_s2": 0.0},
                 "baseline_drift": {"drift_across_passage_mm": 0.0},
-                "zero_line_step": {"step_mm": 0.0}}
+                "zero_line_step": {"step_mm": 0.0},
+                "discrete_supports": {"spacing_m": 0.0}}
 
 
 def expected_verdict(cause):
@@ -245,8 +251,11 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
         a, kp, kb, cp = sleeper_supports(rng, p["foundation_modulus"], pad_rng)
         track = sleeper_track(a, kp, kb, cp, ballast_damping=p["foundation_damping"] * a,
                               sleeper_x0_m=rng.uniform(0.0, a))
-        truth.update(spacing_m=a, pad_stiffness_MN_per_m=kp * 1e-6, pad_damping_kN_s_per_m=cp * 1e-3,
-                     L_m=track.characteristic_length_m())
+        spacing = given("spacing_m", a)
+        # spacing 0: the record's twin, its supports smeared along the rail
+        track = track.equivalent_one_beam() if spacing == 0 else track.at_spacing(spacing)
+        truth.update(spacing_m=spacing, pad_stiffness_MN_per_m=kp * spacing / a * 1e-6,
+                     pad_damping_kN_s_per_m=cp * spacing / a * 1e-3, L_m=track.characteristic_length_m())
     elif cause == "track_grid_resonance":
         # the wheels' rolling over the rail's short-wave profile sets the track grid ringing
         speed = truth["speed_m_s"] = given("speed_m_s", rng.uniform(25.0, 45.0))
@@ -356,25 +365,6 @@ def sleeper_track(spacing, pad_stiffness, ballast_stiffness, pad_damping, **kwar
     return DiscreteSupportTrack.from_parameters(
         DISCRETE_TRACK_PARAMETERS, sleeper_spacing=spacing, pad_stiffness=pad_stiffness,
         ballast_stiffness=ballast_stiffness, pad_damping=pad_damping, **kwargs)
-
-
-def series_damping(pad_stiffness, pad_damping, ballast_stiffness, ballast_damping):
-    """Damping of a damped pad in series with damped ballast, at low frequency [N s/m].
-
-    1/Z = 1/(k_p + i w c_p) + 1/(k_b + i w c_b) is, to first order in w,
-    k + i w c with k = k_p k_b / (k_p + k_b) and
-    c = (c_p k_b^2 + c_b k_p^2) / (k_p + k_b)^2: each dashpot counts by the
-    square of the other spring's share of the pair (the sleeper's inertia
-    neglected: its bounce on the ballast, about 100 Hz, lies far above a
-    passage's frequencies).
-
-    Parameters
-    ----------
-    pad_stiffness, pad_damping, ballast_stiffness, ballast_damping : float
-        Per rail seat [N/m], [N s/m].
-    """
-    kp, kb = pad_stiffness, ballast_stiffness
-    return (pad_damping * kb ** 2 + ballast_damping * kp ** 2) / (kp + kb) ** 2
 
 
 def track_grid(rng, foundation_modulus, pad_rng):

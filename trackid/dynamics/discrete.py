@@ -117,22 +117,36 @@ class DiscreteSupportTrack:
     def extent_m(self):
         return getattr(self.sleeper_gap, "extent_m", None)
 
-    def equivalent_one_beam(self):
-        """The one-beam track with the smeared supports: rail plus sleeper mass per metre,
-        k = support_modulus, ballast damping per metre (the limit a -> 0).
+    @property
+    def support_damping(self):
+        """Equivalent foundation damping = (pad and ballast dashpots in series) / a [N s/m^2],
+        to first order in frequency (:func:`series_damping`)."""
+        return series_damping(self.pad_stiffness, self.pad_damping, self.ballast_stiffness,
+                              self.ballast_damping) / self.sleeper_spacing
 
-        Raises
-        ------
-        ValueError
-            If the pads have dashpots: a dashpot in series with the ballast
-            spring is no viscous foundation of Eq. (2).
+    def equivalent_one_beam(self):
+        """The one-beam track with the supports smeared along the rail (the limit a -> 0).
+
+        Rail plus sleeper mass per metre on a foundation of ``support_modulus``
+        and ``support_damping``: the same track per metre without its
+        discreteness. The damping is the series pair's to first order in
+        frequency, as a passage's low frequencies see it (the pads' dashpot in
+        series with the ballast spring is no viscous foundation of Eq. (2) at
+        the sleepers' bounce).
         """
-        if self.pad_damping:
-            raise ValueError(f"a track with pad damping ({self.pad_damping:g} N s/m) has no "
-                             "one-beam equivalent of Eq. (2)")
         a = self.sleeper_spacing
         return OneBeamTrack(self.ei, self.rail_mass_per_length + self.sleeper_mass / a,
-                            BilinearFoundation(self.support_modulus, self.ballast_damping / a))
+                            BilinearFoundation(self.support_modulus, self.support_damping))
+
+    def at_spacing(self, spacing_m):
+        """The same track per metre (stiffness, damping and sleeper mass) on
+        sleepers ``spacing_m`` [m] apart."""
+        r = spacing_m / self.sleeper_spacing
+        return replace(self, sleeper_spacing=spacing_m, pad_stiffness=self.pad_stiffness * r,
+                       pad_damping=self.pad_damping * r, sleeper_mass=self.sleeper_mass * r,
+                       ballast_stiffness=self.ballast_stiffness * r,
+                       ballast_damping=self.ballast_damping * r,
+                       stiffening_stiffness=self.stiffening_stiffness * r)
 
     def discretise(self, *, core_m, dx_m, absorbing_length_m, x_align_m=None):
         """The track over ``core_m`` plus absorbing layers (see :class:`DiscreteTrack`).
@@ -209,6 +223,25 @@ class DiscreteSupportTrack:
             support_damping=s_c[order], support_gap=s_gap[order],
             reaction_dof=sleeper_dof[nearest], reaction_length=np.full(n, a), core_m=(lo, hi),
             coupling_damping_band=pads)
+
+
+def series_damping(pad_stiffness, pad_damping, ballast_stiffness, ballast_damping):
+    """Damping of a damped pad in series with damped ballast, at low frequency [N s/m].
+
+    1/Z = 1/(k_p + i w c_p) + 1/(k_b + i w c_b) is, to first order in w,
+    k + i w c with k = k_p k_b / (k_p + k_b) and
+    c = (c_p k_b^2 + c_b k_p^2) / (k_p + k_b)^2: each dashpot counts by the
+    square of the other spring's share of the pair (the sleeper's inertia
+    neglected: its bounce on the ballast, about 100 Hz, lies far above a
+    passage's frequencies).
+
+    Parameters
+    ----------
+    pad_stiffness, pad_damping, ballast_stiffness, ballast_damping : float
+        Per rail seat [N/m], [N s/m].
+    """
+    kp, kb = pad_stiffness, ballast_stiffness
+    return (pad_damping * kb ** 2 + ballast_damping * kp ** 2) / (kp + kb) ** 2
 
 
 def sleeper_forces_static(track, discrete, *, load_x_m, loads_N):
