@@ -17,7 +17,7 @@ from trackid import diagnose_cli
 from trackid.cli import format_fit
 from trackid.diagnose import (Finding, _bounded_loads, diagnose, format_diagnosis, is_candidate,
                               verdict)
-from trackid.hidden import hidden_cause_record
+from trackid.hidden import SAMPLING_RATE_HZ, hidden_cause_record
 from trackid.identify import fit_record
 from trackid.passage import noise_level
 from trackid.record import RecordError
@@ -691,6 +691,23 @@ def test_the_base_fit_takes_up_nearly_all_of_a_stiffening():
     left = np.sqrt(d.base.rms_mm ** 2 - twin_base_rms_mm("nonlinear_foundation", 101, "5um") ** 2)
     assert hidden * 1e3 > 5 * d.noise_mm
     assert 0.05 * d.noise_mm < left < 0.2 * d.noise_mm
+
+
+# the drift's sinusoid runs through the lead-in
+@pytest.mark.parametrize("cause", ["foundation_damping", "ballast_damping", "nonlinear_foundation",
+                                   "speed_change", "zero_line_step", "discrete_supports"])
+def test_a_twin_switches_off_its_cause_and_keeps_the_noise(cause):
+    from trackid.hidden import SWITCHED_OFF
+    rec, _, truth = hidden_cause_record(cause, seed=3)
+    twin, _, twin_truth = hidden_cause_record(cause, seed=3, sizes=SWITCHED_OFF[cause])
+    assert all(twin_truth[k] == 0.0 != truth[k] for k in SWITCHED_OFF[cause])
+    assert twin_truth["train"] == truth["train"] and twin_truth["speed_m_s"] == truth["speed_m_s"]
+    n = int(0.2 * SAMPLING_RATE_HZ)          # the lead-in, before any wheel is near
+    lead, twin_lead = rec.channels["deflection"][:n], twin.channels["deflection"][:n]
+    if rec.time.size == twin.time.size:      # the same noise, to the ADC's step
+        assert np.abs(lead - twin_lead).max() <= 1e-6 < np.abs(lead).max()
+    else:                                    # the same white noise, the hum's phase another draw
+        assert np.std(twin_lead) == pytest.approx(np.std(lead), rel=0.1)
 
 
 def test_the_twin_of_a_discrete_support_record_smears_its_sleepers():

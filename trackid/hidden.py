@@ -126,14 +126,18 @@ SIZES = {"foundation_damping": ("damping_MN_s_per_m2",),
 
 #: Sizes that switch a cause off (``sizes=SWITCHED_OFF[cause]``): every draw,
 #: the noise's included, stays the seed's, so the record less its twin is the
-#: hidden effect alone. The void is left out: a zone of depth 0 is still
-#: tensionless (Eq. 1), not the plain track.
+#: hidden effect alone. Where the twin's record is longer or shorter (an
+#: acceleration changes the passage's duration, the smeared sleepers the
+#: simulated window) the white noise is the same sample by sample and the
+#: hum's phase another draw. The void is left out: a zone of depth 0 is still
+#: tensionless (Eq. 1), not the plain track; so are the hanging sleepers.
 SWITCHED_OFF = {"foundation_damping": {"damping_MN_s_per_m2": 0.0},
                 "nonlinear_foundation": {"stiffening_ratio": 0.0},
                 "speed_change": {"acceleration_m_s2": 0.0},
                 "baseline_drift": {"drift_across_passage_mm": 0.0},
                 "zero_line_step": {"step_mm": 0.0},
-                "discrete_supports": {"spacing_m": 0.0}}
+                "discrete_supports": {"spacing_m": 0.0},
+                "ballast_damping": {"ballast_damping_MN_s_per_m2": 0.0}}
 
 
 def expected_verdict(cause):
