@@ -694,8 +694,8 @@ def test_the_base_fit_takes_up_nearly_all_of_a_stiffening():
 
 
 # the drift's sinusoid runs through the lead-in
-@pytest.mark.parametrize("cause", ["foundation_damping", "ballast_damping", "nonlinear_foundation",
-                                   "speed_change", "zero_line_step", "discrete_supports"])
+@pytest.mark.parametrize("cause", ["foundation_damping", "nonlinear_foundation", "speed_change",
+                                   "zero_line_step", "discrete_supports"])
 def test_a_twin_switches_off_its_cause_and_keeps_the_noise(cause):
     from trackid.hidden import SWITCHED_OFF
     rec, _, truth = hidden_cause_record(cause, seed=3)

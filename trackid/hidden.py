@@ -75,8 +75,8 @@ Below the threshold of the cause's extension (``Model.min_explained``: 0.2
 noise levels for the stiffening and the sleepers, 0.4 for damping) in
 the README's 50-case table (seeds 100-149), measured against the record's
 twin without the cause (``SWITCHED_OFF``) where it has one: 19 of 50
-stiffening and 4 of 50 damped records at 5 um, 39 and 18 at 15 um; against
-the noise, 4 and 18 of 50 discrete-support records. A stiffening moves its
+stiffening and 4 of 50 damped records at 5 um, 39 and 18 at 15 um, and 2
+and 25 of 50 discrete-support records (against the noise: 4 and 18). A stiffening moves its
 record by 2.9-52 noise levels RMS, and the base fit's free loads and L take
 up all but 0-5.5 of them. The ranges are kept
 as they are met on track rather than narrowed to the detectable part; the
@@ -130,14 +130,16 @@ SIZES = {"foundation_damping": ("damping_MN_s_per_m2",),
 #: acceleration changes the passage's duration, the smeared sleepers the
 #: simulated window) the white noise is the same sample by sample and the
 #: hum's phase another draw. The void is left out: a zone of depth 0 is still
-#: tensionless (Eq. 1), not the plain track; so are the hanging sleepers.
+#: tensionless (Eq. 1), not the plain track; so are the hanging sleepers. So
+#: is the ballast's damping: it also damps the sleepers' ripple, and in 42
+#: of the 100 records of seeds 100-149 and 200-249 at 5 um the base fit
+#: leaves less of the record than of its twin without the ballast's dashpots.
 SWITCHED_OFF = {"foundation_damping": {"damping_MN_s_per_m2": 0.0},
                 "nonlinear_foundation": {"stiffening_ratio": 0.0},
                 "speed_change": {"acceleration_m_s2": 0.0},
                 "baseline_drift": {"drift_across_passage_mm": 0.0},
                 "zero_line_step": {"step_mm": 0.0},
-                "discrete_supports": {"spacing_m": 0.0},
-                "ballast_damping": {"ballast_damping_MN_s_per_m2": 0.0}}
+                "discrete_supports": {"spacing_m": 0.0}}
 
 
 def expected_verdict(cause):
