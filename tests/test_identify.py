@@ -183,3 +183,12 @@ def test_a_zero_line_that_moves_across_the_train_is_warned_about():
     assert abs(change - truth["step_mm"]) < max(3 * se, 0.001)
     clean, train, _ = hidden_cause_record("clean", seed=2)
     assert not any("zero line after the train" in w for w in fit_record(clean, train).warnings)
+
+
+def test_a_value_a_hair_inside_its_bound_is_on_it():
+    from trackid.identify import on_bound
+    assert on_bound(0.7999999999, 0.45, 0.8) and on_bound(0.45 + 1e-10, 0.45, 0.8)
+    assert not on_bound(0.799, 0.45, 0.8)
+    # at least 1e-6 in the value's unit about a bound of zero, relative beyond 1
+    assert on_bound(5e-7, 0.0, 15.0) and not on_bound(5e-6, 0.0, 15.0)
+    assert on_bound(40.0 - 2e-5, 40.0) and not on_bound(40.0 - 1e-4, 40.0)

@@ -87,7 +87,7 @@ from scipy import optimize
 from . import elastic
 from .dynamics import steady_state_deflection
 from .params import TRACK_PARAMETERS
-from .identify import MAX_LOAD_TO_NOMINAL
+from .identify import MAX_LOAD_TO_NOMINAL, on_bound
 from .passage import (MAX_ACCELERATION_M_S2, effective_fraction, lag1_correlation, noise_level,
                       zero_line_change, zero_line_sides, zero_line_slopes)
 from .record import finite_or_none
@@ -1457,9 +1457,7 @@ def at_sleeper_passing(ringing, discrete):
     a = discrete.parameters["spacing_m"]
     lo, hi = EXTENSIONS["discrete_supports"].bounds[0]
     passing_hz = discrete.parameters["speed_m_s"] / a
-    # within 1e-6 of a bound is on it: least_squares ends a hair inside a
-    # bound it runs into (0.7999999999 m)
-    return (lo * (1 + 1e-6) < a < hi * (1 - 1e-6)
+    return (not on_bound(a, lo, hi)
             and abs(ringing.parameters["frequency_hz"] / passing_hz - 1.0) <= SLEEPER_PASSING_TOLERANCE)
 
 

@@ -297,6 +297,16 @@ def _gradient(D, r, onehot, n_points, n_channels=1):
                       *[ca.sum1(blk(a)) for a in range(k + 2, k + 5)])
 
 
+def on_bound(value, *bounds, rtol=1e-6):
+    """Whether a fitted ``value`` stopped on one of its ``bounds``.
+
+    Within ``rtol`` of the bound's size (at least 1 in the value's unit) is on
+    it: solvers end a hair inside a bound they run into (least_squares at
+    0.7999999999 m for a bound of 0.8 m).
+    """
+    return any(abs(value - b) <= rtol * max(abs(b), 1.0) for b in bounds)
+
+
 @lru_cache(maxsize=16)
 def eq10_problem(n_axles_pad, n_points, n_groups_pad, n_channels=1):
     """The casadi problem of Eq. (10) for one shape, built once and cached.
@@ -1287,9 +1297,9 @@ def identifiability_warnings(channels, axles, corr, sol):
             if c_FL > MAX_ABS_CORRELATION:
                 out.append(f"{who}: the wheel loads and L are not separately identifiable "
                            f"(correlation up to {c_FL:.3f}); {remedy}")
-            if not lo + 1e-6 < gf.L_m < hi - 1e-6:
+            if on_bound(gf.L_m, lo, hi):
                 out.append(f"{who}: L = {gf.L_m:.3f} m is at its bound {lo}..{hi} m")
-            if gf.z_void_m * 1e3 >= BOUNDS["z_void_mm"][1] - 1e-6:
+            if on_bound(gf.z_void_m * 1e3, BOUNDS["z_void_mm"][1]):
                 out.append(f"{who}: z_void is at its upper bound")
             g += 1
     loose = [a for a in axles if a.wheel_load_se_N > MAX_REL_SE_LOAD * max(a.wheel_load_N, 1.0)]

@@ -37,6 +37,7 @@ from scipy import optimize
 from . import elastic
 from .diagnose import parameter_covariance
 from .dynamics import void_zone
+from .identify import on_bound
 from .verify import one_beam_track, simulate_at_sensors
 from .workers import available_cores, process_pool
 
@@ -360,7 +361,7 @@ def fit_void(fit, record, train, *, channels=None, profile=None, params="paper-t
         warnings.append(f"the forward-model fit stopped without converging: {sol.message}")
     names_p = ["L", "z_void"] + (["z_void at the end"] if linear else []) + ["centre", "void length"]
     for k, name in enumerate(names_p):
-        if name != "centre" and (np.isclose(sol.x[k], lower[k]) or np.isclose(sol.x[k], upper[k])):
+        if name != "centre" and on_bound(sol.x[k], lower[k], upper[k]):
             warnings.append(f"{name} at its bound {sol.x[k]:.3g}: outside what the model allows")
     return VoidFit(record.source, tuple(names), tuple(map(float, xs)), tuple(reference),
                    float(L), float(se[0]), float(depth_mm) * 1e-3, float(se[3]) * 1e-3,
