@@ -57,6 +57,8 @@ def test_the_smeared_one_beam_track_is_the_limit_of_damped_sleepers_in_a_passage
     assert misfit(damped, damped.equivalent_one_beam()) > 1e-2          # at 0.6 m the sleepers show
     for c in (0.0, fine.ballast_damping / 0.1, 2 * fine.support_damping):
         assert misfit(fine, replace(beam, foundation=BilinearFoundation(fine.support_modulus, c))) > 1e-2
+    with pytest.raises(ValueError, match="spacing must be positive"):
+        damped.at_spacing(-0.1)
 
 
 def test_sleeper_force_next_to_voided_sleepers_rises_with_their_number():

@@ -140,7 +140,10 @@ class DiscreteSupportTrack:
 
     def at_spacing(self, spacing_m):
         """The same track per metre (stiffness, damping and sleeper mass) on
-        sleepers ``spacing_m`` [m] apart."""
+        sleepers ``spacing_m`` [m] apart (> 0; :meth:`equivalent_one_beam` is
+        the limit at 0)."""
+        if not spacing_m > 0:
+            raise ValueError(f"sleeper spacing must be positive, got {spacing_m!r} m")
         r = spacing_m / self.sleeper_spacing
         return replace(self, sleeper_spacing=spacing_m, pad_stiffness=self.pad_stiffness * r,
                        pad_damping=self.pad_damping * r, sleeper_mass=self.sleeper_mass * r,
