@@ -260,8 +260,9 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
         spacing = given("spacing_m", a)
         # spacing 0: the record's twin, its supports smeared along the rail
         track = track.equivalent_one_beam() if spacing == 0 else track.at_spacing(spacing)
-        truth.update(spacing_m=spacing, pad_stiffness_MN_per_m=kp * spacing / a * 1e-6,
-                     pad_damping_kN_s_per_m=cp * spacing / a * 1e-3, L_m=track.characteristic_length_m())
+        per_seat = spacing / a      # exactly 1 at the drawn spacing: the truth as before
+        truth.update(spacing_m=spacing, pad_stiffness_MN_per_m=kp * per_seat * 1e-6,
+                     pad_damping_kN_s_per_m=cp * per_seat * 1e-3, L_m=track.characteristic_length_m())
     elif cause == "track_grid_resonance":
         # the wheels' rolling over the rail's short-wave profile sets the track grid ringing
         speed = truth["speed_m_s"] = given("speed_m_s", rng.uniform(25.0, 45.0))
