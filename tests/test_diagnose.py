@@ -716,7 +716,6 @@ def test_the_twin_of_a_discrete_support_record_smears_its_sleepers():
     # sleepers; the base fit leaves 1.3 noise levels beyond the twin's RMS,
     # less than the 1.5 beyond the noise, which also counts the passage's
     # dynamics and the pads' damping
-    from trackid.diagnose_table import twin_base_rms_mm
     from trackid.hidden import SWITCHED_OFF
     rec, train, truth = hidden_cause_record("discrete_supports", seed=0)
     twin, _, twin_truth = hidden_cause_record("discrete_supports", seed=0,
@@ -726,7 +725,9 @@ def test_the_twin_of_a_discrete_support_record_smears_its_sleepers():
     quiet = rec.time < rec.time[0] + 0.3
     assert np.array_equal(rec.channels["deflection"][quiet], twin.channels["deflection"][quiet])
     d = diagnose(fit_record(rec, train), causes=(), holdout=False)
-    beyond_twin = np.sqrt(d.base.rms_mm ** 2 - twin_base_rms_mm("discrete_supports", 0, "5um") ** 2)
+    # the table's twin_base_rms_mm, on the twin already simulated here
+    twin_rms = diagnose(fit_record(twin, train), causes=(), holdout=False).base.rms_mm
+    beyond_twin = np.sqrt(d.base.rms_mm ** 2 - twin_rms ** 2)
     beyond_noise = np.sqrt(d.base.rms_mm ** 2 - d.noise_mm ** 2)
     assert 1.0 * d.noise_mm < beyond_twin < 0.9 * beyond_noise
 
