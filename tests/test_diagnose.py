@@ -194,6 +194,11 @@ def test_each_extension_is_named_above_its_own_threshold():
     # noise levels of one
     noise = 0.01
     assert verdict([_finding("nonlinear_foundation", -50.0, 0.003)], noise) == "nonlinear_foundation"
+    # the stiffening's BIC test alone holds clean records down to 0.15
+    assert verdict([_finding("nonlinear_foundation", -20.0, 0.0017)], noise) == "nonlinear_foundation"
+    assert verdict([_finding("nonlinear_foundation", -20.0, 0.0013)], noise) == "none"
+    assert verdict([_finding("void_zone", -20.0, 0.0017, parameters={"z_void_mm": 2.0},
+                             se={"z_void_mm": 0.1})], noise) == "none"
     assert verdict([_finding("foundation_damping", -50.0, 0.003)], noise) == "none"
     assert verdict([_finding("foundation_damping", -50.0, 0.0045)], noise) == "foundation_damping"
     assert verdict([_finding("discrete_supports", -50.0, 0.0015)], noise) == "none"
@@ -674,7 +679,7 @@ def test_the_base_fit_takes_up_nearly_all_of_a_stiffening():
     # stiffening seed 101 (r 0.55 beyond 0.64 mm under an RBDe560 and its
     # coach): the stiffening moves the record by 5.8 noise levels RMS, yet the
     # base fit's loads and L take up all but 0.13 noise levels of it, under
-    # the 0.2 its extension must explain: the table counts such records
+    # the 0.15 its extension must explain: the table counts such records
     # against the twin without the cause
     from trackid.diagnose_table import twin_base_rms_mm
     from trackid.hidden import SWITCHED_OFF
@@ -690,7 +695,7 @@ def test_the_base_fit_takes_up_nearly_all_of_a_stiffening():
     hidden = np.sqrt(np.mean((z - z0)[passage] ** 2))
     left = np.sqrt(d.base.rms_mm ** 2 - twin_base_rms_mm("nonlinear_foundation", 101, "5um") ** 2)
     assert hidden * 1e3 > 5 * d.noise_mm
-    assert 0.05 * d.noise_mm < left < 0.2 * d.noise_mm
+    assert 0.05 * d.noise_mm < left < 0.15 * d.noise_mm
 
 
 # the drift's sinusoid runs through the lead-in
@@ -891,11 +896,11 @@ def test_the_table_counts_each_cause_against_its_own_threshold():
                 "base_rms_mm": 0.01 * np.sqrt(1 + effect ** 2), "found": found or {},
                 "truth": truth or {}, "diagnose_s": 1.0, "found_se": se or {}}
 
-    assert not below_noise(case("nonlinear_foundation", "none", 0.3))     # its threshold is 0.2
+    assert not below_noise(case("nonlinear_foundation", "none", 0.3))     # its threshold is 0.15
     assert below_noise(case("foundation_damping", "none", 0.3))           # its threshold is 0.4
     # where the twin without the cause is logged, the effect is measured beyond it
-    twinned = dict(case("nonlinear_foundation", "none", 0.3), twin_base_rms_mm=0.01 * np.sqrt(1 + 0.25 ** 2))
-    assert below_noise(twinned)                                           # sqrt(0.3^2 - 0.25^2) = 0.17
+    twinned = dict(case("nonlinear_foundation", "none", 0.3), twin_base_rms_mm=0.01 * np.sqrt(1 + 0.27 ** 2))
+    assert below_noise(twinned)                                           # sqrt(0.3^2 - 0.27^2) = 0.13
     cases = [case("nonlinear_foundation", "nonlinear_foundation", 1.0,
                   {"stiffening_ratio": 1.1}, {"stiffening_ratio": 1.0}, {"stiffening_ratio": 0.04}),
              case("nonlinear_foundation", "none", 0.1), case("nonlinear_foundation", "void_zone", 0.5),
@@ -913,7 +918,7 @@ def test_the_table_counts_each_cause_against_its_own_threshold():
                   {"z_void_mm": 2.0})]
     rows = summarise(cases).splitlines()
     # one of three named, r 10 % off and 2.5 SE, a tie of wrong verdicts named
-    # alphabetically, one below 0.2
+    # alphabetically, one below 0.15
     assert "| nonlinear_foundation | 5um | 3 | 1/3 (33 %) | 10 % | 0/1 | none | 1 |" in rows
     assert ("nonlinear_foundation at 5um: 1 of the 2 records above the threshold named, "
             "0 of the 1 below." in rows)

@@ -117,6 +117,15 @@ MIN_EXPLAINED_TO_NOISE = 0.4
 #: to this share. (Counted with the hum, the modulation took up to 0.24 of
 #: it at a sleeper-passing frequency of 48 Hz.)
 MIN_EXPLAINED_UNMATCHED = 0.2
+#: The stiffening support names an effect down to this share: there its BIC
+#: test holds clean records. On the 400 clean records of seeds 100-149 and
+#: 200-249 (5 and 15 um) it lowered the BIC by ``MIN_DELTA_BIC`` once (0.22
+#: noise levels) and explained at most 0.11 without that gain; of the 2400
+#: records of all rows, those where it explains 0.15-0.2 with that gain are
+#: stiffening records but 8 at 15 um, 7 of them named their own cause still.
+#: (Chosen on those records, after the 0.2 left 37 of 100 stiffening records
+#: at 5 um unnamed; checked on seeds 400-449, README.)
+MIN_EXPLAINED_STIFFENING = 0.15
 #: Half-length of the stiffening support about the sensor that the
 #: nonlinear_foundation extension models [m]: loads farther off hardly bend the
 #: rail at the sensor.
@@ -879,7 +888,7 @@ EXTENSIONS = {
     "nonlinear_foundation": Model("nonlinear_foundation", ("stiffening_ratio", "engage_mm"),
                                   _stiffening_start, ((0.0, 6.0), (0.01, 10.0)), _nonlinear_design,
                                   load_dependent=True, kinematics=False,
-                                  min_explained=MIN_EXPLAINED_UNMATCHED),
+                                  min_explained=MIN_EXPLAINED_STIFFENING),
     "sensor_base_motion": Model("sensor_base_motion", ("ground_mm_per_100kN", "distance_m"),
                                 lambda ctx, fits: [[0.02, 1.5], [0.02, 3.0]], ((0.0, 1.0), (0.5, 8.0)),
                                 _base_motion_design),

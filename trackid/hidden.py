@@ -71,11 +71,11 @@ sqrt(rms_base^2 - noise^2) after the Eq. (10) fit, is a fraction of the
 noise (a stiffening that barely engages, or engages under light and heavy
 wheels alike; a stiff track with little damping; pads stiff enough to smear
 the sleepers out) the correct verdict of a cautious diagnosis is ``none``.
-Below the threshold of the cause's extension (``Model.min_explained``: 0.2
-noise levels for the stiffening and the sleepers, 0.4 for damping) in
+Below the threshold of the cause's extension (``Model.min_explained``: 0.15
+noise levels for the stiffening, 0.2 for the sleepers, 0.4 for damping) in
 the README's 50-case table (seeds 100-149), measured against the record's
-twin without the cause (``SWITCHED_OFF``) where it has one: 19 of 50
-stiffening and 4 of 50 damped records at 5 um, 39 and 18 at 15 um, and 2
+twin without the cause (``SWITCHED_OFF``) where it has one: 14 of 50
+stiffening and 4 of 50 damped records at 5 um, 35 and 18 at 15 um, and 2
 and 25 of 50 discrete-support records (against the noise: 4 and 18). A stiffening moves its
 record by 2.9-52 noise levels RMS, and the base fit's free loads and L take
 up all but 0-5.5 of them. The ranges are kept
