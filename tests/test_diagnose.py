@@ -803,8 +803,10 @@ def test_a_ringing_at_the_sleeper_passing_frequency_is_named_discrete_supports()
 def test_how_the_modulation_scales_with_the_loads_names_sleepers_or_track_grid():
     sleepers = _finding("discrete_supports", -800.0, 0.5, parameters={"spacing_m": 0.6, "speed_m_s": 30.0})
     ring = _finding("track_grid_resonance", -805.0, 0.5005, parameters={"frequency_hz": 51.0})
-    # a ripple that follows the wheel loads is the sleepers', even where a ringing explains clearly more
-    for scaling, ringing_bic, name in [(-12.0, -900.0, "discrete_supports"),
+    # a ripple that follows the wheel loads is the sleepers', unless a ringing
+    # explains clearly more (track-grid seeds 201 and 400 of the table)
+    for scaling, ringing_bic, name in [(-12.0, -805.0, "discrete_supports"),
+                                       (-12.0, -900.0, "track_grid_resonance"),
                                        (12.0, -805.0, "track_grid_resonance"),
                                        (12.0, -700.0, "track_grid_resonance"),
                                        # unclear: the sleeper-passing rule decides

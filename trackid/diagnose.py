@@ -1515,11 +1515,14 @@ def verdict(findings, noise_mm, base_rms_mm=float("nan")):
     (``Model.nests``) whose BIC it does not beat by ``MIN_DELTA_BIC``
     (``Finding.beats``): then the contained, simpler one. Where the verdict
     is the track grid or the sleepers and both qualify with the ringing at
-    the sleeper-passing frequency (:func:`at_sleeper_passing`), the two are
-    one signal: the modulation's scaling with the wheel loads names the cause
-    when it is clear (:func:`load_scaling_delta_bic` beyond ``MIN_DELTA_BIC``
-    either way); else the ringing is named ``discrete_supports`` unless it
-    beats that finding clearly (:func:`beats_clearly`). A step of the zero
+    the sleeper-passing frequency (:func:`at_sleeper_passing`), the two may
+    be one signal: a ringing that beats the modulation clearly
+    (:func:`beats_clearly`) is named; else the modulation's scaling with the
+    wheel loads names the cause when it is clear (:func:`load_scaling_delta_bic`
+    beyond ``MIN_DELTA_BIC`` either way), and failing that the modulation
+    (``discrete_supports``). A modulation that beats the ringing does not
+    overrule a scaling that names the ringing: a lightly damped ringing
+    that the rail's profile keeps driving is nearly a steady ripple. A step of the zero
     line is the sensor's: the other findings are measured against the record
     less it (:func:`corrected_for_step`), and it is the verdict only where
     none of them qualifies.
@@ -1538,17 +1541,21 @@ def verdict(findings, noise_mm, base_rms_mm=float("nan")):
         if inner in ok and best.beats.get(inner, 0.0) > -MIN_DELTA_BIC:
             name = inner
     # at one constant speed a ringing at the sleeper-passing frequency and the
-    # sleepers' modulation are one signal: how it scales with the loads tells
-    # them apart; failing that, the ringing must explain clearly more
+    # sleepers' modulation can be one signal: how it scales with the loads
+    # tells them apart; failing that, the ringing must explain clearly more
     discrete, ringing = ok.get("discrete_supports"), ok.get("track_grid_resonance")
     if name in ("discrete_supports", "track_grid_resonance") and None not in (discrete, ringing) \
             and at_sleeper_passing(ringing, discrete):
         scaling = discrete.load_scaling_delta_bic
-        if scaling <= -MIN_DELTA_BIC:
+        if beats_clearly(ringing, discrete, noise_mm):
+            # packets that fit clearly better than a ripple locked to the
+            # sleepers are not that ripple, however their amplitudes scale
+            name = "track_grid_resonance"
+        elif scaling <= -MIN_DELTA_BIC:
             name = "discrete_supports"
         elif scaling >= MIN_DELTA_BIC:
             name = "track_grid_resonance"
-        elif name == "track_grid_resonance" and not beats_clearly(ringing, discrete, noise_mm):
+        else:
             name = "discrete_supports"
     return name
 
