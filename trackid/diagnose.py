@@ -1541,8 +1541,9 @@ def verdict(findings, noise_mm, base_rms_mm=float("nan")):
         if inner in ok and best.beats.get(inner, 0.0) > -MIN_DELTA_BIC:
             name = inner
     # at one constant speed a ringing at the sleeper-passing frequency and the
-    # sleepers' modulation can be one signal: how it scales with the loads
-    # tells them apart; failing that, the ringing must explain clearly more
+    # sleepers' modulation can be one signal: unless the ringing fits clearly
+    # better, how it scales with the loads tells them apart; failing that, it
+    # is the sleepers'
     discrete, ringing = ok.get("discrete_supports"), ok.get("track_grid_resonance")
     if name in ("discrete_supports", "track_grid_resonance") and None not in (discrete, ringing) \
             and at_sleeper_passing(ringing, discrete):
