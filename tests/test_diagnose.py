@@ -681,7 +681,7 @@ def test_the_base_fit_takes_up_nearly_all_of_a_stiffening():
     # base fit's loads and L take up all but 0.13 noise levels of it, under
     # the 0.15 its extension must explain: the table counts such records
     # against the twin without the cause
-    from trackid.diagnose_table import twin_base_rms_mm
+    from trackid.diagnose_table import base_rms_mm
     from trackid.hidden import SWITCHED_OFF
     rec, train, truth = hidden_cause_record("nonlinear_foundation", seed=101)
     twin, _, twin_truth = hidden_cause_record("nonlinear_foundation", seed=101,
@@ -693,7 +693,8 @@ def test_the_base_fit_takes_up_nearly_all_of_a_stiffening():
     d = diagnose(fit_record(rec, train), causes=(), holdout=False)
     passage = np.abs(z0) > 0.02 * np.abs(z0).max()
     hidden = np.sqrt(np.mean((z - z0)[passage] ** 2))
-    left = np.sqrt(d.base.rms_mm ** 2 - twin_base_rms_mm("nonlinear_foundation", 101, "5um") ** 2)
+    # the table's twin_base_rms_mm, on the twin already simulated here
+    left = np.sqrt(d.base.rms_mm ** 2 - base_rms_mm(twin, train) ** 2)
     assert hidden * 1e3 > 5 * d.noise_mm
     assert 0.05 * d.noise_mm < left < 0.15 * d.noise_mm
 
@@ -721,6 +722,7 @@ def test_the_twin_of_a_discrete_support_record_smears_its_sleepers():
     # sleepers; the base fit leaves 1.3 noise levels beyond the twin's RMS,
     # less than the 1.5 beyond the noise, which also counts the passage's
     # dynamics and the pads' damping
+    from trackid.diagnose_table import base_rms_mm
     from trackid.hidden import SWITCHED_OFF
     rec, train, truth = hidden_cause_record("discrete_supports", seed=0)
     twin, _, twin_truth = hidden_cause_record("discrete_supports", seed=0,
@@ -731,8 +733,7 @@ def test_the_twin_of_a_discrete_support_record_smears_its_sleepers():
     assert np.array_equal(rec.channels["deflection"][quiet], twin.channels["deflection"][quiet])
     d = diagnose(fit_record(rec, train), causes=(), holdout=False)
     # the table's twin_base_rms_mm, on the twin already simulated here
-    twin_rms = diagnose(fit_record(twin, train), causes=(), holdout=False).base.rms_mm
-    beyond_twin = np.sqrt(d.base.rms_mm ** 2 - twin_rms ** 2)
+    beyond_twin = np.sqrt(d.base.rms_mm ** 2 - base_rms_mm(twin, train) ** 2)
     beyond_noise = np.sqrt(d.base.rms_mm ** 2 - d.noise_mm ** 2)
     assert 1.0 * d.noise_mm < beyond_twin < 0.9 * beyond_noise
 

@@ -83,7 +83,12 @@ def twin_base_rms_mm(cause, seed, noise, sizes=None):
     (:data:`trackid.hidden.SWITCHED_OFF`: the same train, track and noise)."""
     rec, train, _ = hidden_cause_record(cause, seed=seed, noise=noise,
                                         sizes={**(sizes or {}), **SWITCHED_OFF[cause]})
-    return diagnose(fit_record(rec, train), causes=(), holdout=False).base.rms_mm
+    return base_rms_mm(rec, train)
+
+
+def base_rms_mm(record, train):
+    """RMS [mm] of the diagnosis' base fit (Eq. 10) to ``record``, without extensions or hold-out."""
+    return diagnose(fit_record(record, train), causes=(), holdout=False).base.rms_mm
 
 
 def is_lower_bound(case):
