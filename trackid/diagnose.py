@@ -1517,13 +1517,13 @@ def verdict(findings, noise_mm, base_rms_mm=float("nan")):
     is the track grid or the sleepers and both qualify with the ringing at
     the sleeper-passing frequency (:func:`at_sleeper_passing`), the two may
     be one signal: a ringing that beats the modulation clearly
-    (:func:`beats_clearly`) is named; else the modulation's scaling with the
-    wheel loads names the cause when it is clear (:func:`load_scaling_delta_bic`
-    beyond ``MIN_DELTA_BIC`` either way), and failing that the modulation
-    (``discrete_supports``). A modulation that beats the ringing does not
-    overrule a scaling that names the ringing: a lightly damped ringing
-    that the rail's profile keeps driving is nearly a steady ripple. A step of the zero
-    line is the sensor's: the other findings are measured against the record
+    (:func:`beats_clearly`) is named, and so is one where the modulation
+    clearly does not scale with the wheel loads (:func:`load_scaling_delta_bic`
+    at least ``MIN_DELTA_BIC``); else the modulation (``discrete_supports``),
+    whether it clearly follows the loads or the scaling is undecided. A
+    modulation that beats the ringing does not overrule a scaling that names
+    the ringing: a lightly damped ringing that the rail's profile keeps
+    driving is nearly a steady ripple. A step of the zero line is the sensor's: the other findings are measured against the record
     less it (:func:`corrected_for_step`), and it is the verdict only where
     none of them qualifies.
     """
@@ -1541,23 +1541,17 @@ def verdict(findings, noise_mm, base_rms_mm=float("nan")):
         if inner in ok and best.beats.get(inner, 0.0) > -MIN_DELTA_BIC:
             name = inner
     # at one constant speed a ringing at the sleeper-passing frequency and the
-    # sleepers' modulation can be one signal: unless the ringing fits clearly
-    # better, how it scales with the loads tells them apart; failing that, it
-    # is the sleepers'
+    # sleepers' modulation can be one signal: it is the ringing where that fits
+    # clearly better or the signal clearly does not scale with the loads, else
+    # the sleepers' (a load-scaled ripple or an undecided one alike)
     discrete, ringing = ok.get("discrete_supports"), ok.get("track_grid_resonance")
     if name in ("discrete_supports", "track_grid_resonance") and None not in (discrete, ringing) \
             and at_sleeper_passing(ringing, discrete):
-        scaling = discrete.load_scaling_delta_bic
-        if beats_clearly(ringing, discrete, noise_mm):
-            # packets that fit clearly better than a ripple locked to the
-            # sleepers are not that ripple, however their amplitudes scale
-            name = "track_grid_resonance"
-        elif scaling <= -MIN_DELTA_BIC:
-            name = "discrete_supports"
-        elif scaling >= MIN_DELTA_BIC:
-            name = "track_grid_resonance"
-        else:
-            name = "discrete_supports"
+        # packets that fit clearly better than a ripple locked to the sleepers
+        # are not that ripple, however their amplitudes scale
+        ringing_named = (beats_clearly(ringing, discrete, noise_mm)
+                         or discrete.load_scaling_delta_bic >= MIN_DELTA_BIC)
+        name = "track_grid_resonance" if ringing_named else "discrete_supports"
     return name
 
 
