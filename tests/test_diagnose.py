@@ -15,8 +15,8 @@ import pytest
 
 from trackid import diagnose_cli
 from trackid.cli import format_fit
-from trackid.diagnose import (Finding, _bounded_loads, diagnose, format_diagnosis, is_candidate,
-                              verdict)
+from trackid.diagnose import (Diagnosis, ExtensionFit, Finding, _bounded_loads, diagnose,
+                              format_diagnosis, is_candidate, verdict)
 from trackid.hidden import SAMPLING_RATE_HZ, hidden_cause_record
 from trackid.identify import fit_record
 from trackid.passage import noise_level
@@ -407,6 +407,19 @@ def test_none_only_where_the_base_model_explains_the_record_within_its_noise():
     d = diagnose(fit_record(replace(record, channels={"deflection": z}), train))
     assert d.verdict == "unexplained" and d.base.rms_mm > 3 * d.noise_mm
     assert "no extension explains it clearly" in format_diagnosis(d)
+
+
+def test_the_terminal_says_when_the_named_cause_leaves_more_than_the_noise():
+    # a void named over a rail that still rings beyond the static void line:
+    # the verdict stands, and the table says how much it leaves unexplained
+    base = ExtensionFit("eq10", {"L_m": 0.7, "speed_m_s": 30.0}, {}, np.ones(4), np.zeros(10), 0.05, 0)
+    for rms_after, shown in ((0.025, True), (0.0105, False)):
+        void = replace(_finding("void_zone", -900.0, 0.0, parameters={"z_void_mm": 2.0}),
+                       rms_before_mm=0.05, rms_after_mm=rms_after)
+        d = Diagnosis("rec.csv", "deflection", base, (void,), "void_zone", 0.01, context=None)
+        text = format_diagnosis(d)
+        assert ("2.3 noise levels beyond it" in text) is shown, text
+        assert ("the record shows more than this cause" in text) is shown
 
 
 def test_a_step_is_named_only_where_the_zero_line_moves_across_the_train():

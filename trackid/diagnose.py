@@ -1938,6 +1938,14 @@ def format_diagnosis(d):
                       f"against one amplitude for all: dBIC {scaling:.1f} (< -{MIN_DELTA_BIC:g}: sleepers, "
                       f"> {MIN_DELTA_BIC:g}: track grid)"]
     lines += ["", f"verdict  {d.verdict}"]
+    named = next((f for f in d.findings if f.cause == d.verdict), None)
+    if named is not None and is_unexplained(named.rms_after_mm, d.noise_mm):
+        # the same test as "unexplained": a named cause need not be the whole story
+        lines.append(f"         it leaves {named.rms_after_mm:.4f} mm against {d.noise_mm:.4f} mm of noise, "
+                     f"{rms_beyond(named.rms_after_mm, d.noise_mm) / d.noise_mm:.1f} noise levels "
+                     "beyond it: the record shows more than this cause (a second cause, or dynamics "
+                     "that a static line cannot carry: trackid verify compares the forward model, "
+                     "trackid void fits a void with it)")
     if d.verdict == "unexplained":
         lines.append(f"         the base fit leaves {d.base.rms_mm:.4f} mm against {d.noise_mm:.4f} mm of "
                      "noise and no extension explains it clearly: a cause outside the catalogue, or a "
