@@ -592,6 +592,17 @@ def test_hanging_sleepers_are_named_a_void_zone_with_their_gap():
     assert f.parameters["length_m"] == pytest.approx(truth["length_m"], rel=0.25)
 
 
+def test_a_track_grid_struck_by_a_dipped_joint_is_named_at_its_frequency():
+    # the track-grid row's track on a smooth rail but for one dip (0.61 mm
+    # over 0.83 m, 0.88 m from the sensor): every wheel strikes it at the same place, and
+    # the track grid rings at its own frequency (35.75 Hz), not at the
+    # profile's v / wavelength
+    d, truth = diagnosed("dipped_joint", 1)
+    assert d.verdict == "track_grid_resonance"
+    assert d.finding("track_grid_resonance").parameters["frequency_hz"] == pytest.approx(
+        truth["frequency_hz"], rel=0.1)
+
+
 def test_the_series_damping_of_pad_and_ballast_is_the_impedance_at_low_frequency():
     from trackid.dynamics.discrete import series_damping
     kp, cp, kb, cb = 150e6, 60e3, 60e6, 250e3

@@ -11,7 +11,7 @@ from trackid import elastic
 from trackid.params import TRACK_PARAMETERS
 from trackid.trains import Train, Vehicle
 from trackid.dynamics import (HertzContact, OneBeamTrack, Profile, acceleration_from_deflection,
-                              critical_speed, hertz_coefficient, random_profile,
+                              critical_speed, dipped_joint, hertz_coefficient, random_profile,
                               simulate_passage, single_wheel_train, steady_state_deflection,
                               us_psd, void_zone)
 from trackid.dynamics import beam
@@ -289,6 +289,19 @@ def test_random_profile_has_the_us_spectrum_and_is_reproducible():
     assert not np.allclose(a, random_profile(3, start_m=0, end_m=100, seed=8).z_m)
     # worse track, rougher profile: level 1 has 35.7 times the A_v of level 6
     assert us_psd(1.0, 1) / us_psd(1.0, 6) == pytest.approx(1.2107 / 0.0339)
+
+
+def test_a_dipped_joint_is_a_cosine_trough_of_its_depth_length_and_angle():
+    dip = dipped_joint(centre_m=1.0, depth_m=1e-3, length_m=0.5)
+    x = np.linspace(-1.0, 3.0, 40001)
+    z, slope = dip(x), dip(x, 1)
+    assert z.min() == pytest.approx(-1e-3, rel=1e-4) and x[np.argmin(z)] == pytest.approx(1.0, abs=1e-3)
+    # beside it the rail is level, to within the spline's overshoot at the trough's ends
+    assert np.max(np.abs(z[np.abs(x - 1.0) > 0.25])) < 3e-4 * 1e-3
+    # the steepest slope is the dip's angle pi d / l = 6.3 mrad
+    assert np.max(np.abs(slope)) == pytest.approx(np.pi * 1e-3 / 0.5, rel=0.01)
+    with pytest.raises(ValueError, match="depth"):
+        dipped_joint(centre_m=0.0, depth_m=-1e-3, length_m=0.5)
 
 
 def test_derived_acceleration_passes_the_basin_and_rejects_noise():

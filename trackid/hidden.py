@@ -53,6 +53,13 @@ reveals) unless the hidden cause is ``foundation_damping``. The causes:
     0.5-10 m) at 25-45 m/s. The truth is the frequency of the track grid
     under a wheel (:func:`track_grid_frequency_hz`), 20-70 Hz over the drawn
     range (seeds/000 measured about 28 Hz).
+``dipped_joint``
+    the track grid of ``track_grid_resonance`` on a smooth rail but for one
+    dip in it (a dipped joint or weld: a cosine trough 0.3-1.5 mm deep and
+    0.3-1.0 m long, angle pi d / l of 1-16 mrad, centred within 2 m of the
+    sensor), at 25-45 m/s: every wheel strikes the dip at the same place and
+    sets the track grid ringing at its own frequency, whatever the speed. The
+    verdict to give is ``track_grid_resonance``, with the same truth.
 ``sensor_base_motion``
     the reference beam's foot 1.2-3 m from the rail on ground of 60-250 MPa,
     50-100 % of its motion reaching the sensor.
@@ -96,7 +103,7 @@ from . import elastic
 from .dynamics import OneBeamTrack, simulate_passage, void_zone
 from .dynamics.discrete import (DISCRETE_TRACK_PARAMETERS, DiscreteSupportTrack,
                                 StiffeningFoundationTrack, series_damping)
-from .dynamics.irregularity import random_profile
+from .dynamics.irregularity import dipped_joint, random_profile
 from .dynamics.track import general_band
 from .params import EI_UIC60, TRACK_PARAMETERS
 from .synth import NOISE_LEVELS, with_lvdt_noise
@@ -105,9 +112,10 @@ from .trains import Train, catalogue, load_train
 #: Causes the generator can hide ("clean" hides none).
 HIDDEN = ("clean", "foundation_damping", "ballast_damping", "void_zone", "hanging_sleepers", "nonlinear_foundation",
           "sensor_base_motion", "speed_change", "baseline_drift", "discrete_supports",
-          "track_grid_resonance", "zero_line_step")
+          "track_grid_resonance", "dipped_joint", "zero_line_step")
 #: The verdict a record of each hidden cause should get, where it is not the cause's name.
-VERDICTS = {"clean": "none", "ballast_damping": "foundation_damping", "hanging_sleepers": "void_zone"}
+VERDICTS = {"clean": "none", "ballast_damping": "foundation_damping", "hanging_sleepers": "void_zone",
+            "dipped_joint": "track_grid_resonance"}
 SAMPLING_RATE_HZ = 2400.0
 #: Unsprung mass per wheel of the simulated vehicles [kg] (Table 1 of seeds/000).
 UNSPRUNG_MASS_KG = TRACK_PARAMETERS["paper-table1"]["unsprung_mass"]
@@ -122,6 +130,7 @@ SIZES = {"foundation_damping": ("damping_MN_s_per_m2",),
          "discrete_supports": ("spacing_m",),
          "speed_change": ("acceleration_m_s2",),
          "baseline_drift": ("drift_across_passage_mm",),
+         "dipped_joint": ("dip_mm",),
          "zero_line_step": ("step_mm",)}
 
 #: Sizes that switch a cause off (``sizes=SWITCHED_OFF[cause]``): every draw,
@@ -272,6 +281,14 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
                                       wavelength_m=(0.5, 10.0))
         truth.update(frequency_hz=track_grid_frequency_hz(track), L_m=track.characteristic_length_m(),
                      track_level=level)
+    elif cause == "dipped_joint":
+        speed = truth["speed_m_s"] = given("speed_m_s", rng.uniform(25.0, 45.0))
+        track = track_grid(rng, p["foundation_modulus"], pad_rng)
+        depth = given("dip_mm", rng.uniform(0.3e-3, 1.5e-3), 1e3)
+        length, centre = rng.uniform(0.3, 1.0), rng.uniform(-2.0, 2.0)
+        irregularity = dipped_joint(centre_m=centre, depth_m=depth, length_m=length)
+        truth.update(frequency_hz=track_grid_frequency_hz(track), L_m=track.characteristic_length_m(),
+                     dip_mm=depth * 1e3, dip_length_m=length, dip_centre_m=centre)
     sim = simulate_passage(track, train, speed_m_s=speed, acceleration_m_s2=accel,
                            wheel_loads_N=loads, unsprung_mass_kg=UNSPRUNG_MASS_KG,
                            sampling_rate_hz=SAMPLING_RATE_HZ, dt=dt, dx=dx,

@@ -21,7 +21,7 @@ Modules, one concern each:
 ``foundation``     foundation laws (Eq. 1), void zones, absorbing damping
 ``track``          track models and their :class:`DiscreteTrack` over a window
 ``vehicle``        wheels (unsprung masses), motion, rigid / Hertz contact
-``irregularity``   geometry excitation z_E(x), US PSD random profiles
+``irregularity``   geometry excitation z_E(x), US PSD random profiles, dipped joints
 ``integrate``      Newmark integration with contact states and wheel Schur
                    complement; static solve
 ``sensors``        accelerations derived from deflection like the paper's LVDT
@@ -70,7 +70,7 @@ masses, one :class:`Motion` and a contact law (None = rigid, or
 :class:`HertzContact`).
 """
 from .foundation import BilinearFoundation, VoidZone, bilinear_reaction, void_zone
-from .irregularity import Profile, random_profile, us_psd
+from .irregularity import Profile, dipped_joint, random_profile, us_psd
 from .moving_load import critical_speed, steady_state_deflection
 from .sensors import acceleration_from_deflection
 from .simulate import PassageResult, simulate_passage, single_wheel_train
@@ -80,7 +80,7 @@ from .vehicle import HertzContact, Motion, Wheels, hertz_coefficient, wheels_fro
 __all__ = [
     "BilinearFoundation", "DiscreteTrack", "HertzContact", "Motion", "OneBeamTrack",
     "PassageResult", "Profile", "VoidZone", "Wheels", "acceleration_from_deflection",
-    "bilinear_reaction", "critical_speed", "hertz_coefficient", "random_profile",
+    "bilinear_reaction", "critical_speed", "dipped_joint", "hertz_coefficient", "random_profile",
     "simulate_passage", "single_wheel_train", "steady_state_deflection", "us_psd",
     "void_zone", "wheels_from_train",
 ]

@@ -124,3 +124,30 @@ def random_profile(level, *, start_m, end_m, seed, dx_m=0.05, wavelength_m=(0.5,
     taper = min(lam_max, 0.25 * length)
     s = np.clip(np.minimum(x - x[0], x[-1] - x) / taper, 0, 1)
     return Profile(x, z * np.sin(0.5 * np.pi * s) ** 2)
+
+
+def dipped_joint(*, centre_m, depth_m, length_m, dx_m=0.01):
+    """A dip in the rail's running surface (a dipped joint or weld): a cosine trough.
+
+    z(x) = -d/2 (1 + cos(2 pi (x - x_c) / l)) for |x - x_c| <= l/2, else 0:
+    depth d, length l, zero slope at both ends; its steepest slope, pi d / l,
+    is the dip's angle (a few mrad on dipped welds, 10-20 on worn joints).
+
+    Parameters
+    ----------
+    centre_m, depth_m, length_m : float
+        x_c [m], d [m] (> 0 lowers the wheel) and l [m].
+    dx_m : float
+        Sample spacing of the tabulated profile [m].
+
+    Returns
+    -------
+    Profile
+    """
+    if depth_m < 0 or length_m <= 4 * dx_m:
+        raise ValueError(f"a dip needs depth >= 0 and a length above {4 * dx_m} m, "
+                         f"got depth {depth_m} m, length {length_m} m")
+    x = centre_m + np.arange(-0.5 * length_m - 5 * dx_m, 0.5 * length_m + 5.5 * dx_m, dx_m)
+    inside = np.abs(x - centre_m) <= 0.5 * length_m
+    z = np.where(inside, -0.5 * depth_m * (1 + np.cos(2 * np.pi * (x - centre_m) / length_m)), 0.0)
+    return Profile(x, z)
