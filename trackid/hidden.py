@@ -58,8 +58,9 @@ reveals) unless the hidden cause is ``foundation_damping``. The causes:
     dip in it (a dipped joint or weld: a cosine trough 0.3-1.5 mm deep and
     0.3-1.0 m long, angle pi d / l of 1-16 mrad, centred within 2 m of the
     sensor), at 25-45 m/s: every wheel strikes the dip at the same place and
-    sets the track grid ringing at its own frequency, whatever the speed. The
-    verdict to give is ``track_grid_resonance``, with the same truth.
+    sets the track grid ringing at its own frequency (crossing the dip, it
+    also forces the rail at about v / l). The verdict to give is
+    ``track_grid_resonance``, with the same truth.
 ``sensor_base_motion``
     the reference beam's foot 1.2-3 m from the rail on ground of 60-250 MPa,
     50-100 % of its motion reaching the sensor.
