@@ -594,9 +594,9 @@ def test_hanging_sleepers_are_named_a_void_zone_with_their_gap():
 
 def test_a_track_grid_struck_by_a_dipped_joint_is_named_at_its_frequency():
     # the track-grid row's track on a smooth rail but for one dip (0.61 mm
-    # over 0.83 m, 0.88 m from the sensor): every wheel strikes it at the same place, and
-    # the track grid rings at its own frequency (35.75 Hz), not at the
-    # profile's v / wavelength
+    # over 0.83 m, 0.88 m from the sensor): every wheel strikes it at the
+    # same place, and the track grid rings at its own frequency (35.75 Hz),
+    # not at the profile's v / wavelength
     d, truth = diagnosed("dipped_joint", 1)
     assert d.verdict == "track_grid_resonance"
     assert d.finding("track_grid_resonance").parameters["frequency_hz"] == pytest.approx(

@@ -1523,9 +1523,10 @@ def verdict(findings, noise_mm, base_rms_mm=float("nan")):
     whether it clearly follows the loads or the scaling is undecided. A
     modulation that beats the ringing does not overrule a scaling that names
     the ringing: a lightly damped ringing that the rail's profile keeps
-    driving is nearly a steady ripple. A step of the zero line is the sensor's: the other findings are measured against the record
-    less it (:func:`corrected_for_step`), and it is the verdict only where
-    none of them qualifies.
+    driving is nearly a steady ripple. A step of the zero line is the
+    sensor's: the other findings are measured against the record less it
+    (:func:`corrected_for_step`), and it is the verdict only where none of
+    them qualifies.
     """
     ok = {f.cause: f for f in findings if is_candidate(f, noise_mm)
           and not f.holdout_rms_after_mm > f.holdout_rms_before_mm}

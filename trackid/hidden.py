@@ -273,23 +273,22 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
         per_seat = spacing / a      # exactly 1 at the drawn spacing: the truth as before
         truth.update(spacing_m=spacing, pad_stiffness_MN_per_m=kp * per_seat * 1e-6,
                      pad_damping_kN_s_per_m=cp * per_seat * 1e-3, L_m=track.characteristic_length_m())
-    elif cause == "track_grid_resonance":
-        # the wheels' rolling over the rail's short-wave profile sets the track grid ringing
+    elif cause in ("track_grid_resonance", "dipped_joint"):
+        # the wheels' rolling over the rail's short-wave profile, or their
+        # striking one dip in a smooth rail, sets the track grid ringing
         speed = truth["speed_m_s"] = given("speed_m_s", rng.uniform(25.0, 45.0))
         track = track_grid(rng, p["foundation_modulus"], pad_rng)
-        level = int(rng.choice([5, 6]))
-        irregularity = random_profile(level, start_m=-12.0, end_m=12.0, seed=rng,
-                                      wavelength_m=(0.5, 10.0))
-        truth.update(frequency_hz=track_grid_frequency_hz(track), L_m=track.characteristic_length_m(),
-                     track_level=level)
-    elif cause == "dipped_joint":
-        speed = truth["speed_m_s"] = given("speed_m_s", rng.uniform(25.0, 45.0))
-        track = track_grid(rng, p["foundation_modulus"], pad_rng)
-        depth = given("dip_mm", rng.uniform(0.3e-3, 1.5e-3), 1e3)
-        length, centre = rng.uniform(0.3, 1.0), rng.uniform(-2.0, 2.0)
-        irregularity = dipped_joint(centre_m=centre, depth_m=depth, length_m=length)
-        truth.update(frequency_hz=track_grid_frequency_hz(track), L_m=track.characteristic_length_m(),
-                     dip_mm=depth * 1e3, dip_length_m=length, dip_centre_m=centre)
+        truth.update(frequency_hz=track_grid_frequency_hz(track), L_m=track.characteristic_length_m())
+        if cause == "track_grid_resonance":
+            level = int(rng.choice([5, 6]))
+            irregularity = random_profile(level, start_m=-12.0, end_m=12.0, seed=rng,
+                                          wavelength_m=(0.5, 10.0))
+            truth["track_level"] = level
+        else:
+            depth = given("dip_mm", rng.uniform(0.3e-3, 1.5e-3), 1e3)
+            length, centre = rng.uniform(0.3, 1.0), rng.uniform(-2.0, 2.0)
+            irregularity = dipped_joint(centre_m=centre, depth_m=depth, length_m=length)
+            truth.update(dip_mm=depth * 1e3, dip_length_m=length, dip_centre_m=centre)
     sim = simulate_passage(track, train, speed_m_s=speed, acceleration_m_s2=accel,
                            wheel_loads_N=loads, unsprung_mass_kg=UNSPRUNG_MASS_KG,
                            sampling_rate_hz=SAMPLING_RATE_HZ, dt=dt, dx=dx,
