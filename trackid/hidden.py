@@ -22,7 +22,9 @@ reveals) unless the hidden cause is ``foundation_damping``. The causes:
     with the damping the rail feels at low frequency (:func:`series_damping`).
     The record shows the sleepers' ripple too (the effect that
     ``discrete_supports`` hides): where that is the larger, the verdict names
-    it and the damping is a second finding.
+    it and the damping is a second finding. ``sizes={"spacing_m": 0}``
+    smears the supports along the rail, on which the table measures the
+    damping's effect (``MEASURED_ON``).
 ``void_zone``
     0.5-4 mm deep, 1.2-4 m long, centred within 0.5 m of the sensor.
 ``hanging_sleepers``
@@ -124,7 +126,7 @@ UNSPRUNG_MASS_KG = TRACK_PARAMETERS["paper-table1"]["unsprung_mass"]
 #: The hidden parameters that ``hidden_cause_record(sizes=...)`` sets, per
 #: cause, besides ``speed_m_s`` and ``L_m``.
 SIZES = {"foundation_damping": ("damping_MN_s_per_m2",),
-         "ballast_damping": ("ballast_damping_MN_s_per_m2",),
+         "ballast_damping": ("ballast_damping_MN_s_per_m2", "spacing_m"),
          "void_zone": ("z_void_mm", "length_m", "centre_m"),
          "hanging_sleepers": ("z_void_mm", "sleepers_hanging"),
          "nonlinear_foundation": ("stiffening_ratio",),
@@ -140,16 +142,27 @@ SIZES = {"foundation_damping": ("damping_MN_s_per_m2",),
 #: acceleration changes the passage's duration, the smeared sleepers the
 #: simulated window) the white noise is the same sample by sample and the
 #: hum's phase another draw. The void is left out: a zone of depth 0 is still
-#: tensionless (Eq. 1), not the plain track; so are the hanging sleepers. So
-#: is the ballast's damping: it also damps the sleepers' ripple, and in 42
-#: of the 100 records of seeds 100-149 and 200-249 at 5 um the base fit
-#: leaves less of the record than of its twin without the ballast's dashpots.
+#: tensionless (Eq. 1), not the plain track; so are the hanging sleepers.
 SWITCHED_OFF = {"foundation_damping": {"damping_MN_s_per_m2": 0.0},
                 "nonlinear_foundation": {"stiffening_ratio": 0.0},
                 "speed_change": {"acceleration_m_s2": 0.0},
                 "baseline_drift": {"drift_across_passage_mm": 0.0},
                 "zero_line_step": {"step_mm": 0.0},
-                "discrete_supports": {"spacing_m": 0.0}}
+                "discrete_supports": {"spacing_m": 0.0},
+                "ballast_damping": {"ballast_damping_MN_s_per_m2": 0.0}}
+
+#: Sizes of the pair of records on which a cause's effect is measured
+#: (``sizes=MEASURED_ON[cause]`` against that with ``SWITCHED_OFF[cause]``),
+#: where the record itself shows a second effect that the cause changes: the
+#: ballast's dashpots also damp the sleepers' ripple (in 42 of the 100 records
+#: of seeds 100-149 and 200-249 at 5 um the base fit leaves less of the record
+#: than of its twin without them), so their effect is measured on the track
+#: with its supports smeared along the rail, where it is the damping alone.
+MEASURED_ON = {"ballast_damping": {"spacing_m": 0.0}}
+#: The verdict that names such a record's second effect, whose size is the
+#: record's own against the first of its pair (the sleepers' ripple on the
+#: damped track).
+ALSO_SHOWS = {"ballast_damping": "discrete_supports"}
 
 
 def expected_verdict(cause):
@@ -237,7 +250,9 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
         eta = given("ballast_damping_MN_s_per_m2", rng.uniform(0.1e6, 0.6e6), 1e-6)
         speed = truth["speed_m_s"] = given("speed_m_s", rng.uniform(25.0, 45.0))
         track = sleeper_track(a, kp, kb, cp, ballast_damping=eta * a, sleeper_x0_m=rng.uniform(0.0, a))
-        truth.update(ballast_damping_MN_s_per_m2=eta * 1e-6, spacing_m=a, L_m=track.characteristic_length_m(),
+        track = at_spacing(track, given("spacing_m", a))
+        truth.update(ballast_damping_MN_s_per_m2=eta * 1e-6, spacing_m=given("spacing_m", a),
+                     L_m=track.characteristic_length_m(),
                      damping_MN_s_per_m2=series_damping(kp, cp, kb, eta * a) / a * 1e-6)
     elif cause == "hanging_sleepers":
         a, kp, kb, cp = sleeper_supports(rng, p["foundation_modulus"], pad_rng)
@@ -268,8 +283,7 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
         track = sleeper_track(a, kp, kb, cp, ballast_damping=p["foundation_damping"] * a,
                               sleeper_x0_m=rng.uniform(0.0, a))
         spacing = given("spacing_m", a)
-        # spacing 0: the record's twin, its supports smeared along the rail
-        track = track.equivalent_one_beam() if spacing == 0 else track.at_spacing(spacing)
+        track = at_spacing(track, spacing)
         per_seat = spacing / a      # exactly 1 at the drawn spacing: the truth as before
         truth.update(spacing_m=spacing, pad_stiffness_MN_per_m=kp * per_seat * 1e-6,
                      pad_damping_kN_s_per_m=cp * per_seat * 1e-3, L_m=track.characteristic_length_m())
@@ -389,6 +403,13 @@ def sleeper_track(spacing, pad_stiffness, ballast_stiffness, pad_damping, **kwar
     return DiscreteSupportTrack.from_parameters(
         DISCRETE_TRACK_PARAMETERS, sleeper_spacing=spacing, pad_stiffness=pad_stiffness,
         ballast_stiffness=ballast_stiffness, pad_damping=pad_damping, **kwargs)
+
+
+def at_spacing(track, spacing_m):
+    """``track`` on sleepers ``spacing_m`` [m] apart, the same per metre; at 0
+    its supports smeared along the rail (the one-beam track, the record's twin
+    without the sleepers)."""
+    return track.equivalent_one_beam() if spacing_m == 0 else track.at_spacing(spacing_m)
 
 
 def track_grid(rng, foundation_modulus, pad_rng):
