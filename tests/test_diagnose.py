@@ -624,6 +624,31 @@ def test_damped_ballast_is_named_foundation_damping_at_the_rail_s_damping():
         truth["damping_MN_s_per_m2"], rel=0.1)
 
 
+def test_the_ballast_s_damping_is_measured_on_the_smeared_track():
+    # ballast seed 1 (0.25 MN s/m^2 under sleepers 0.62 m apart): the table
+    # measures the damping's effect on the track with its supports smeared
+    # along the rail, with the dashpots and without, where the sleepers'
+    # ripple, which the dashpots also damp, is absent from both
+    from trackid.diagnose_table import base_rms_mm
+    from trackid.hidden import MEASURED_ON, SWITCHED_OFF
+    rec, train, truth = hidden_cause_record("ballast_damping", seed=1)
+    on, _, on_truth = hidden_cause_record("ballast_damping", seed=1, sizes=MEASURED_ON["ballast_damping"])
+    off, _, off_truth = hidden_cause_record("ballast_damping", seed=1, sizes={
+        **MEASURED_ON["ballast_damping"], **SWITCHED_OFF["ballast_damping"]})
+    assert on_truth == {**truth, "spacing_m": 0.0}
+    assert off_truth["ballast_damping_MN_s_per_m2"] == 0.0
+    # the pads' dashpot is left: 0.002 of the 0.19 MN s/m^2 the rail feels
+    assert 0 < off_truth["damping_MN_s_per_m2"] < 0.1 * truth["damping_MN_s_per_m2"]
+    undamped = lambda t: {k: v for k, v in t.items() if "damping" not in k}
+    assert undamped(off_truth) == undamped(on_truth)
+    base = {name: base_rms_mm(r, train) for name, r in (("record", rec), ("on", on), ("off", off))}
+    noise = diagnose(fit_record(rec, train), causes=(), holdout=False).noise_mm
+    # the sleepers' ripple (0.26 noise levels) is gone from the pair, the
+    # damping's effect (2.2, its threshold 0.4) is not
+    assert 0.1 * noise < np.sqrt(base["record"] ** 2 - base["on"] ** 2) < 0.5 * noise
+    assert 1.5 * noise < np.sqrt(base["on"] ** 2 - base["off"] ** 2) < 3 * noise
+
+
 def test_the_refined_starts_include_the_best_of_each_start_of_L():
     from trackid.diagnose import polished_starts
     # costs of six grid points at three starts of L
@@ -961,6 +986,36 @@ def test_the_table_counts_each_cause_against_its_own_threshold():
     assert ("hanging_sleepers at 5um: 1 of the other verdicts (discrete_supports) list void_zone "
             "among their candidate findings." in rows)
     assert any(r.startswith("hanging_sleepers at 5um: in 1 correct verdicts") for r in rows)
+
+
+def test_the_table_counts_a_ballast_record_by_the_larger_of_its_two_effects():
+    from trackid.diagnose_table import below_noise, larger_effect, summarise
+
+    def ballast(verdict, damping, ripple):
+        # noise 0.01 mm; the damping's effect on the smeared pair and the
+        # ripple beyond the smeared record, in noise levels
+        twin = 0.01 * np.sqrt(1.2)
+        reference = np.sqrt(twin ** 2 + (0.01 * damping) ** 2)
+        return {"cause": "ballast_damping", "noise": "5um", "verdict": verdict, "noise_mm": 0.01,
+                "base_rms_mm": np.sqrt(reference ** 2 + (0.01 * ripple) ** 2),
+                "reference_base_rms_mm": reference, "twin_base_rms_mm": twin,
+                "found": {"damping_MN_s_per_m2": 0.2}, "truth": {"damping_MN_s_per_m2": 0.2},
+                "diagnose_s": 1.0}
+
+    # the damping's threshold is 0.4 noise levels, the sleepers' 0.2
+    assert larger_effect(ballast("foundation_damping", 0.9, 0.5)) == "foundation_damping"
+    assert larger_effect(ballast("discrete_supports", 0.5, 0.9)) == "discrete_supports"
+    assert larger_effect(ballast("discrete_supports", 0.3, 0.25)) == "discrete_supports"
+    assert larger_effect(ballast("none", 0.3, 0.1)) == "none"
+    # the damping is measured on the pair, not against the record's own base fit
+    assert below_noise(ballast("discrete_supports", 0.3, 2.0))
+    assert not below_noise(ballast("foundation_damping", 0.5, 0.0))
+    assert larger_effect({"cause": "foundation_damping"}) is None
+    cases = [ballast("foundation_damping", 0.9, 0.5), ballast("discrete_supports", 0.9, 0.5),
+             ballast("discrete_supports", 0.5, 0.9), ballast("none", 0.3, 0.1)]
+    assert ("ballast_damping at 5um: 3 of the 4 verdicts name the larger of the record's two effects "
+            "above its threshold (discrete_supports 1 of 1, foundation_damping 1 of 2, none 1 of 1)."
+            in summarise(cases).splitlines())
 
 
 def test_a_long_train_picks_its_starts_on_spread_bogies():

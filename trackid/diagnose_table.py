@@ -26,8 +26,8 @@ import time
 import numpy as np
 
 from .diagnose import EXTENSIONS, diagnose, explained_threshold_mm, is_candidate, rms_beyond
-from .hidden import (HIDDEN, NOISE_LEVELS, SWITCHED_OFF, expected_verdict, hidden_cause_record,
-                     size_names)
+from .hidden import (ALSO_SHOWS, HIDDEN, MEASURED_ON, NOISE_LEVELS, SWITCHED_OFF,
+                     expected_verdict, hidden_cause_record, size_names)
 from .identify import fit_record
 from .workers import process_pool
 
@@ -73,6 +73,10 @@ def run_case(cause, seed, noise, sizes=None):
                findings={g.cause: {"explained_mm": g.explained_mm, "rms_after_mm": g.rms_after_mm,
                                    "delta_bic": g.delta_bic, "candidate": bool(is_candidate(g, d.noise_mm))}
                          for g in d.findings})
+    if cause in MEASURED_ON:
+        sizes = {**(sizes or {}), **MEASURED_ON[cause]}
+        out["reference_base_rms_mm"] = base_rms_mm(*hidden_cause_record(cause, seed=seed, noise=noise,
+                                                                        sizes=sizes)[:2])
     if cause in SWITCHED_OFF:
         out["twin_base_rms_mm"] = twin_base_rms_mm(cause, seed, noise, sizes)
     return out
@@ -140,12 +144,36 @@ def below_noise(case):
     The effect is sqrt(base rms^2 - twin rms^2) where the log has the base
     fit to the record's twin without the cause (``twin_base_rms_mm``), else
     sqrt(base rms^2 - noise^2), which also counts what the static line
-    misses of every passage's dynamics."""
+    misses of every passage's dynamics. Where the effect is measured on
+    another pair of records (:data:`trackid.hidden.MEASURED_ON`), the base
+    rms is that of the pair's first (``reference_base_rms_mm``)."""
     want = expected_verdict(case["cause"])
     if "base_rms_mm" not in case or want not in EXTENSIONS:
         return False
-    effect = rms_beyond(case["base_rms_mm"], case.get("twin_base_rms_mm", case["noise_mm"]))
+    effect = rms_beyond(case.get("reference_base_rms_mm", case["base_rms_mm"]),
+                        case.get("twin_base_rms_mm", case["noise_mm"]))
     return effect < explained_threshold_mm(want, case["noise_mm"])
+
+
+def larger_effect(case):
+    """The verdict that names the larger of a two-effect record's effects
+    (:data:`trackid.hidden.ALSO_SHOWS`) among those above their extensions'
+    thresholds, ``none`` where neither is; None for other records or a log
+    without the pair's RMS.
+
+    The hidden effect is measured on the pair of
+    :data:`trackid.hidden.MEASURED_ON` (as in :func:`below_noise`), the
+    other as sqrt(base rms^2 - rms^2 of the pair's first): on the ballast
+    row, the sleepers' ripple on the damped track."""
+    other = ALSO_SHOWS.get(case["cause"])
+    if other is None or "reference_base_rms_mm" not in case:
+        return None
+    effects = {expected_verdict(case["cause"]): rms_beyond(case["reference_base_rms_mm"],
+                                                           case["twin_base_rms_mm"]),
+               other: rms_beyond(case["base_rms_mm"], case["reference_base_rms_mm"])}
+    shown = {cause: e for cause, e in effects.items()
+             if e >= explained_threshold_mm(cause, case["noise_mm"])}
+    return max(shown, key=shown.get) if shown else "none"
 
 
 def summarise(cases):
@@ -183,6 +211,13 @@ def summarise(cases):
                 above = [c for c in sel if not below_noise(c)]
                 rows.append(f"\n{cause} at {noise}: {named(above)} of the {len(above)} records above "
                             f"the threshold named, {named(below)} of the {len(below)} below.")
+            larger = [(c, larger_effect(c)) for c in sel if larger_effect(c) is not None]
+            if larger:
+                each = ", ".join(f"{v} {sum(c['verdict'] == v for c, w in larger if w == v)} of "
+                                 f"{sum(w == v for _, w in larger)}" for v in sorted({w for _, w in larger}))
+                rows.append(f"\n{cause} at {noise}: {sum(c['verdict'] == w for c, w in larger)} of the "
+                            f"{len(larger)} verdicts name the larger of the record's two effects above "
+                            f"its threshold ({each}).")
             listed = [c for c in sel if is_listed_beside(c)]
             if listed:
                 verdicts = sorted({c["verdict"] for c in listed})
