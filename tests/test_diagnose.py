@@ -695,6 +695,17 @@ def test_a_void_deeper_than_the_generators_range_is_named():
     assert f.parameters["z_void_lower_bound_mm"] == pytest.approx(truth["z_void_mm"], rel=0.1)
 
 
+def test_a_soft_tracks_background_damping_is_found_in_a_clean_record():
+    # L = 1.1 m (the generator draws 0.6-0.9 m): on the softer foundation the
+    # clean record's own damping of 0.0085 MN s/m^2 explains 1.1 noise levels
+    # (at L 0.6-0.9 m it stays below the threshold): it is named and measured
+    record, train, truth = hidden_cause_record("clean", seed=501, sizes={"L_m": 1.1})
+    d = diagnose(fit_record(record, train), holdout=False)
+    assert d.verdict == "foundation_damping"
+    assert d.finding("foundation_damping").parameters["damping_MN_s_per_m2"] == pytest.approx(
+        truth["background_damping_MN_s_per_m2"], rel=0.15)
+
+
 def test_a_slow_train_braking_hard_is_named_speed_change():
     # 1.35 m/s^2 at 15.5 m/s (the generator draws 0.2-1 m/s^2): over the two
     # vehicles' 2.3 s the basins' timing moves by several L, and from a

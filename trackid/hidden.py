@@ -10,7 +10,9 @@ The train is the first two vehicles (``sizes={"vehicles": n}``: n) of a random c
 scattered +-10 % about the nominal ones, speed 15-45 m/s; the track is the
 one-beam model with a random stiffness (L 0.6-0.9 m) and the small foundation
 damping of a clean record (at most 0.01 MN s/m^2, below what 5 um of noise
-reveals) unless the hidden cause is ``foundation_damping``. The causes:
+reveals at that stiffness; a clean record's truth gives it as
+``background_damping_MN_s_per_m2``, which a softer track, L = 1.1 m, does
+reveal) unless the hidden cause is ``foundation_damping``. The causes:
 
 ``foundation_damping``
     0.1-0.6 MN s/m^2 at 25-45 m/s.
@@ -232,6 +234,8 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
              foundation_modulus=float(elastic.foundation_modulus(EI_UIC60, L)),
              foundation_damping=rng.uniform(0.0, 0.01e6))
     truth = {"cause": cause, "L_m": L, "speed_m_s": speed, "train": train.id, "seed": seed}
+    if cause == "clean":
+        truth["background_damping_MN_s_per_m2"] = p["foundation_damping"] * 1e-6
     track = OneBeamTrack.from_parameters(p)
     accel, irregularity = 0.0, None
     if cause == "foundation_damping":
