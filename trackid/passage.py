@@ -396,7 +396,11 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
     A basin split by dynamics (a wheel bouncing on track irregularity, a void
     closing) yields more peaks than axles at light smoothing; a heavier moving
     average merges them again. The first smoothing at which the pattern
-    matches wins; when none does, the refusal of the lightest is raised.
+    matches wins, unless the match leaves over ``MAX_TEMPLATE_OUTSIDE`` of the
+    deflection outside its axles (:func:`deflection_outside`): then the
+    train's template (:func:`match_train_template`) replaces it where the
+    template explains more. When nothing matches, the refusal of the
+    lightest smoothing is raised.
 
     Parameters
     ----------
@@ -412,19 +416,25 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
     peaks : AxlePeaks
     passage : Passage
     """
-    first, detected = None, {}
+    first, detected, doubtful = None, {}, None
     for smoothing in SMOOTHING_LADDER_S:
         peaks = detected[smoothing] = detect_axle_peaks(time, z, valid, smoothing_s=smoothing)
         try:
-            return peaks, match_axle_pattern(peaks, axle_positions_m, **match_options)
+            passage = match_axle_pattern(peaks, axle_positions_m, **match_options)
         except RecordError as exc:
             first = first or exc
+            continue
+        if deflection_outside(time, z, valid, passage)[0] <= MAX_TEMPLATE_OUTSIDE:
+            return peaks, passage
+        # a whole bogie's basin outside the matched axles: a ringing span's
+        # maxima taken for axles, the pattern matched a bogie late or early
+        doubtful = (peaks, passage, template_explained(time, z, valid, passage))
+        break
     # over soft or voided track the two peaks of a short bogie merge into one:
     # match the bogie centres, then place the axles by the train's geometry
     pos = np.asarray(axle_positions_m, float)
     centres, group = merged_bogies(pos)
-    doubtful = None
-    if len(centres) < len(pos):
+    if doubtful is None and len(centres) < len(pos):
         # a merged peak sits up to a metre off its bogie's centre where the
         # uplift of the next vehicle's bogie pushes it
         tol = min(1.5, 0.25 * float(np.min(np.diff(centres))))
@@ -547,11 +557,10 @@ def match_train_template(time, z, valid, axle_positions_m, *, record_span_s, spe
         outside the matched axles.
     """
     pos = np.asarray(axle_positions_m, float)
-    zf = _bridged(time, z, valid)
+    zf = _levelled(time, z, valid)
     if zf is None:
         raise RecordError(f"{source}: fewer than 10 usable samples; expected a record of "
                           f"{train_name} passing")
-    zf = zf - np.median(zf[:max(10, len(zf) // 20)])
     dt = float(np.median(np.diff(time)))
     margin = TEMPLATE_REACH_M
     span_s = float(record_span_s[1] - record_span_s[0])
@@ -603,20 +612,56 @@ def match_train_template(time, z, valid, axle_positions_m, *, record_span_s, spe
                       ambiguous, "template")
     times = passage.axle_times()
     _check_within_record(times, record_span_s, source, "template match")
-    half = BOGIE_SMOOTHING_S[0]
-    zs = _moving_average(zf, max(1, int(round(half / dt))))
-    reach = UNEXPLAINED_DISTANCE_M / v + half
-    outside = (time < times.min() - reach) | (time > times.max() + reach)
-    outside &= (time > time[0] + half) & (time < time[-1] - half)
-    share = zs[outside].max() / zs[~outside].max() if outside.any() else 0.0
+    share, at = deflection_outside(time, z, valid, passage)
     if share > MAX_TEMPLATE_OUTSIDE:
-        at = float(time[outside][np.argmax(zs[outside])])
         raise RecordError(
             f"{source}: record does not match the train: no axle pattern in its peaks, and the "
             f"best elastic lines of {train_name} ({way}, {v:.2f} m/s, axles passing "
             f"{times.min():.3f}..{times.max():.3f} s) leave a deflection of {share:.0%} of the "
             f"train's at t = {at:.3f} s unexplained; expected at most {MAX_TEMPLATE_OUTSIDE:.0%}")
     return passage
+
+
+def _levelled(time, z, valid):
+    """The bridged record (:func:`_bridged`) less the median of its first
+    twentieth, before any train, or None."""
+    zf = _bridged(time, z, valid)
+    return None if zf is None else zf - np.median(zf[:max(10, len(zf) // 20)])
+
+
+def deflection_outside(time, z, valid, passage):
+    """The largest deflection outside the passage's axles, as a share of the
+    largest near them, both averaged over +-``BOGIE_SMOOTHING_S`` [-]; and when [s].
+
+    "Near" reaches ``UNEXPLAINED_DISTANCE_M`` beyond the first and the last
+    axle. A match that leaves a whole bogie out scores about 1 (seed 505 of
+    the hidden hanging-sleeper records, matched one bogie late by its peaks:
+    0.98); ringing after the train averages out (:data:`MAX_TEMPLATE_OUTSIDE`).
+
+    Parameters
+    ----------
+    time, z, valid : numpy.ndarray
+        As for :func:`detect_axle_peaks`.
+    passage : Passage
+
+    Returns
+    -------
+    share : float
+        0 when no sample lies outside.
+    at_s : float
+        Time of the largest deflection outside; NaN when none.
+    """
+    zf = _levelled(time, z, valid)
+    half = BOGIE_SMOOTHING_S[0]
+    zs = _moving_average(zf, max(1, int(round(half / float(np.median(np.diff(time)))))))
+    times = passage.axle_times()
+    reach = UNEXPLAINED_DISTANCE_M / passage.speed_m_s + half
+    outside = (time < times.min() - reach) | (time > times.max() + reach)
+    outside &= (time > time[0] + half) & (time < time[-1] - half)
+    if not outside.any():
+        return 0.0, float("nan")
+    return (float(zs[outside].max() / zs[~outside].max()),
+            float(time[outside][np.argmax(zs[outside])]))
 
 
 #: Least share of the variance near the train that the refined elastic lines
