@@ -1,5 +1,7 @@
 """The benchmark scripts run (their figures go to the README, not into assertions)."""
-from trackid import bench
+from unittest import mock
+
+from trackid import bench, diagnose
 
 
 def test_fit_benchmark_runs_and_agrees_with_scipy(capsys):
@@ -14,8 +16,10 @@ def test_fit_benchmark_runs_and_agrees_with_scipy(capsys):
 
 
 def test_diagnose_benchmark_runs_against_all_samples(capsys):
-    # 5 vehicles, 20 axles: more than COARSE_AXLES, so the spread bogies are used
-    bench.bench_diagnose(vehicles=5)
+    # 3 vehicles, 12 axles: more than COARSE_AXLES patched down to 8, so the
+    # spread bogies are used (on 5 vehicles and 16 this test took 183 s)
+    with mock.patch.object(diagnose, "COARSE_AXLES", 8):
+        bench.bench_diagnose(vehicles=3)
     out = capsys.readouterr().out
-    assert "ICE1-5: 20 axles" in out and "ratio all samples / spread bogies" in out
+    assert "ICE1-3: 12 axles" in out and "ratio all samples / spread bogies" in out
     assert out.split("same verdict")[1].split()[0] == "True"
