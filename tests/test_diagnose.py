@@ -15,7 +15,8 @@ import pytest
 
 from trackid import diagnose_cli
 from trackid.cli import format_fit
-from trackid.diagnose import (Diagnosis, ExtensionFit, Finding, _bounded_loads, diagnose,
+from trackid.diagnose import (MAX_QUIET_TO_DIFFERENCE_NOISE, Diagnosis, ExtensionFit, Finding,
+                              _bounded_loads, context_from_fit, diagnose, noise_warnings,
                               format_diagnosis, is_candidate, verdict)
 from trackid.hidden import SAMPLING_RATE_HZ, hidden_cause_record
 from trackid.identify import fit_record
@@ -420,6 +421,27 @@ def test_the_terminal_says_when_the_named_cause_leaves_more_than_the_noise():
         text = format_diagnosis(d)
         assert ("2.3 noise levels beyond it" in text) is shown, text
         assert ("the record shows more than this cause" in text) is shown
+
+
+def test_quiet_samples_that_are_not_quiet_are_warned_of():
+    # a swing of up to 0.3 mm (part of a 12 Hz cycle, 0.05-0.11 s) before
+    # clean seed 200's first axle, where a passage timed too late leaves a
+    # whole bogie: the noise read there is 0.110 mm, 21 times the
+    # sample-to-sample level, and the diagnosis says so beside trackid fit's
+    # own warnings
+    record, train, _ = hidden_cause_record("clean", seed=200)
+    fit = fit_record(record, train)
+    assert noise_warnings(context_from_fit(fit)) == ()
+    t, first = record.time, fit.passage.axle_times().min()
+    lead = (t > t[0] + 0.05) & (t < first - 12.0 / fit.passage.speed_m_s)
+    z = record.channels["deflection"] + np.where(lead, 0.3e-3 * np.sin(2 * np.pi * 12.0 * t), 0.0)
+    fit = fit_record(replace(record, channels={"deflection": z}), train)
+    d = diagnose(fit, causes=("speed_change",), holdout=False)
+    warned = noise_warnings(d.context)
+    assert len(warned) == 1 and d.noise_mm > MAX_QUIET_TO_DIFFERENCE_NOISE * d.context.difference_noise_mm
+    assert d.warnings == tuple(f"trackid fit: {w}" for w in fit.warnings) + warned
+    assert d.to_dict()["warnings"] == list(d.warnings)
+    assert f"WARNING  {warned[0]}" in format_diagnosis(d)
 
 
 def test_a_step_is_named_only_where_the_zero_line_moves_across_the_train():

@@ -223,6 +223,10 @@ class Context:
     zero_step_mm : numpy.ndarray, optional
         A step of the zero line found in the record (:func:`corrected_for_step`),
         part of every model's prediction [mm].
+    difference_noise_mm : float
+        The record's sample-to-sample noise level
+        (:func:`trackid.passage.noise_level`), against which ``noise_mm`` is
+        checked (:func:`noise_warnings`) [mm].
     """
 
     t_s: np.ndarray
@@ -243,6 +247,7 @@ class Context:
     quiet_z_mm: np.ndarray = field(default_factory=lambda: np.empty(0))
     zero_change: dict = field(default_factory=dict)
     zero_step_mm: np.ndarray = None
+    difference_noise_mm: float = float("nan")
 
     @property
     def active(self):
@@ -316,7 +321,7 @@ def context_from_fit(fit, *, channel=None, margin_m=ANALYSIS_MARGIN_M,
                    bogie[nearest[rows]] % 2, noise * 1e3, rho, fit.ei, start,
                    (float(times.min()), float(times.max())), fs, nearest[rows], upper,
                    quiet_t_s=quiet_t, quiet_z_mm=quiet_z * 1e3,
-                   zero_change=_zero_change(t, z, rel))
+                   zero_change=_zero_change(t, z, rel), difference_noise_mm=noise_level(z) * 1e3)
 
 
 def spread_bogies(ctx, loads_kN, max_axles):
@@ -1170,6 +1175,37 @@ def noise_model(quiet, *, lag=1, fallback_m=0.0):
     return float(np.std(np.concatenate(res))), rho
 
 
+#: Largest ratio of the noise read from the quiet samples to the record's
+#: sample-to-sample noise level for the quiet samples to count as quiet [-]:
+#: 0.18-2.0 on 324 hidden-cause records of seeds 500-524 at 5 um (median
+#: 0.97; the highest where the ground moves before the train, in base-motion
+#: records); 72 where a fit timed the train a bogie late and the samples
+#: before its first axle carried the real first bogie (hanging-sleeper seed
+#: 505 before session 27's passage check: 1.59 mm against 0.022 mm).
+MAX_QUIET_TO_DIFFERENCE_NOISE = 10.0
+
+
+def noise_warnings(ctx):
+    """Warnings on the noise level the diagnosis uses: quiet samples that are not quiet.
+
+    Every threshold of the verdict is a multiple of ``ctx.noise_mm``: read
+    from samples that carry a deflection, it lets nothing be named.
+
+    Returns
+    -------
+    tuple of str
+        Empty, or one warning where ``ctx.noise_mm`` exceeds
+        :data:`MAX_QUIET_TO_DIFFERENCE_NOISE` times ``ctx.difference_noise_mm``.
+    """
+    ratio = ctx.noise_mm / ctx.difference_noise_mm if ctx.difference_noise_mm > 0 else float("nan")
+    if not ratio > MAX_QUIET_TO_DIFFERENCE_NOISE:
+        return ()
+    return (f"the samples before the first axle scatter by {ctx.noise_mm:.4f} mm, {ratio:.0f} times "
+            f"the record's sample-to-sample noise level ({ctx.difference_noise_mm:.4f} mm): they "
+            "are not quiet (a passage timed too late, or a disturbance before the train), and every "
+            "threshold, a multiple of that noise, is as much too lenient",)
+
+
 def steady_line(ctx, frequency_hz, half_width_hz):
     """The strongest steady sinusoid near ``frequency_hz`` in the record's quiet samples.
 
@@ -1580,6 +1616,8 @@ class Diagnosis:
     #: the base fit to the record as read, where a step of its zero line was
     #: found and ``base`` includes it (:func:`corrected_for_step`); else None
     base_as_read: ExtensionFit = field(repr=False, default=None)
+    #: ``trackid fit``'s warnings (prefixed "trackid fit: ") and :func:`noise_warnings`
+    warnings: tuple = ()
 
     def finding(self, cause):
         return next(f for f in self.findings if f.cause == cause)
@@ -1598,7 +1636,8 @@ class Diagnosis:
                 "findings": [{**f.to_dict(),
                               "explained_threshold_mm": explained_threshold_mm(f.cause, self.noise_mm)}
                              for f in sorted(self.findings, key=lambda f: f.delta_bic)],
-                "residual_analysis": self.residuals, "seconds": self.seconds}
+                "residual_analysis": self.residuals, "warnings": list(self.warnings),
+                "seconds": self.seconds}
 
 
 def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
@@ -1699,7 +1738,8 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
     return Diagnosis(fit.record, fit.channel_fit(channel).name, base, tuple(findings),
                      verdict(findings, ctx.noise_mm, base.rms_mm), ctx.noise_mm, ctx, fits,
                      residual_analysis(ctx, base), time.perf_counter() - t_start,
-                     base_as_read=None if base is as_read else as_read)
+                     base_as_read=None if base is as_read else as_read,
+                     warnings=tuple(f"trackid fit: {w}" for w in fit.warnings) + noise_warnings(read))
 
 
 def new_finding(ctx, base, cause, ext, seconds):
@@ -1952,6 +1992,7 @@ def format_diagnosis(d):
                      "noise and no extension explains it clearly: a cause outside the catalogue, or a "
                      "failed fit (read trackid fit's warnings: axles, speed)")
     lines += [f"note     {f.cause}: {n}" for f in d.findings for n in f.notes]
+    lines += [f"WARNING  {w}" for w in d.warnings]
     lines += [f"cost     {d.seconds:.1f} s",
               "  rms in mm; needs: the rms an extension must explain to be named (its share of the "
               "noise); dBIC < 0 favours the extension (AR(1) effective sample count); "
