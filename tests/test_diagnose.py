@@ -614,6 +614,43 @@ def test_hanging_sleepers_are_named_a_void_zone_with_their_gap():
     assert f.parameters["length_m"] == pytest.approx(truth["length_m"], rel=0.25)
 
 
+def test_a_long_hanging_zone_rings_below_the_track_grids_band(monkeypatch):
+    # five sleepers hang 2.2 mm over 3 m at 15 m/s (seed 517 of the hidden
+    # hanging-sleeper records): the rail bridging them carries each wheel's
+    # unsprung mass on a soft span and rings below 15 Hz. With the void's
+    # ringing held at 15 Hz or more, as the track grid's is, a foundation
+    # damping explained more and was named; the void's ringing is now also
+    # fitted down to 6 Hz (Model.alternative_bounds)
+    from trackid.diagnose import EXTENSIONS
+
+    record, train, truth = hidden_cause_record("hanging_sleepers", seed=517)
+    fit = fit_record(record, train)
+    d = diagnose(fit, holdout=False)
+    void, damping = d.finding("void_zone"), d.finding("foundation_damping")
+    assert truth["sleepers_hanging"] == 5 and d.verdict == "void_zone"
+    assert void.parameters["frequency_hz"] < 15.0 and void.delta_bic < damping.delta_bic - 100
+    model = EXTENSIONS["void_zone"]
+    assert d.fits["void_zone"].bounds == model.alternative_bounds
+    monkeypatch.setitem(EXTENSIONS, "void_zone", replace(model, alternative_bounds=None))
+    assert diagnose(fit, holdout=False).verdict == "foundation_damping"
+
+
+def test_the_voids_ringing_within_the_track_grids_band_is_kept_where_it_fits_better():
+    # a 0.78 mm void over 3.1 m at 40.5 m/s (void seed 536): from the grid's
+    # starts the fit with the ringing free down to 6 Hz ends on that bound,
+    # 0.151 mm RMS, and loses the verdict to its nested ringing; within the
+    # track grid's band (15 Hz and more) it leaves 0.135 mm and is named
+    from trackid.diagnose import EXTENSIONS, fit_model
+
+    record, train, truth = hidden_cause_record("void_zone", seed=536)
+    d = diagnose(fit_record(record, train), holdout=False)
+    model, kept = EXTENSIONS["void_zone"], d.fits["void_zone"]
+    assert d.verdict == "void_zone" and kept.bounds == model.bounds
+    wide = fit_model(replace(model, bounds=model.alternative_bounds, alternative_bounds=None),
+                     d.context, base_theta=d.base.theta[:3], fits=d.fits)
+    assert wide.rms_mm > 1.05 * kept.rms_mm
+
+
 def test_a_track_grid_struck_by_a_dipped_joint_is_named_at_its_frequency():
     # the track-grid row's track on a smooth rail but for one dip (0.61 mm
     # over 0.83 m, 0.88 m from the sensor): every wheel strikes it at the

@@ -632,6 +632,11 @@ class Model:
         context -> list of whole starts but L, ``(shift_s, speed_m_s, *extra)``,
         tried with each start of L besides the grid (whose kinematics are
         the base fit's).
+    alternative_bounds : tuple of (lo, hi), optional
+        A wider region of the extra parameters, fitted from the same starts
+        besides ``bounds``; the better fit is kept (``bounds``' on a tie).
+        From the grid's starts the one fit within the wider region can end in
+        a worse minimum than within the narrower.
     """
 
     name: str
@@ -648,6 +653,7 @@ class Model:
     polish: int = 1
     min_explained: float = MIN_EXPLAINED_TO_NOISE
     kinematic_start: Callable = None
+    alternative_bounds: tuple = None
 
     @property
     def n_params(self):
@@ -864,6 +870,12 @@ def _no_start(ctx, fits):
 
 BASE = Model("eq10", (), _no_start, (), _base_design)
 
+def _void_bounds(f_min_hz):
+    """Bounds of the void's depth [mm], length [m], the sensor's place in it
+    [-], its ringing's frequency (from ``f_min_hz``) [Hz] and decay time [s]."""
+    return (0.0, 15.0), (1.1, 9.0), (-0.9, 0.9), (f_min_hz, 200.0), (0.003, 0.2)
+
+
 EXTENSIONS = {
     "baseline_drift": Model("baseline_drift", (), _no_start, (), _drift_design,
                             coefficients=("drift_P1_mm", "drift_P2_mm"),
@@ -884,12 +896,19 @@ EXTENSIONS = {
                                 lambda ctx, fits: [[0.05], [0.3]], ((0.0, 5.0),), _damped_design),
     # the void named is one under the sensor, at least two sleeper bays long
     # (a hanging sleeper leaves the rail unsupported between its sound
-    # neighbours); shorter unsupported rail is the span between sleepers
+    # neighbours); shorter unsupported rail is the span between sleepers.
+    # Its ringing may go below the track grid's 15 Hz: the rail bridging the
+    # void carries the wheel's unsprung mass (1 t) on 48 EI / l^3, 31 Hz over
+    # 2 m, 17 Hz over 3 m, 6 Hz over 6 m (the alternative bound). On the
+    # 15 Hz bound the void's ringing sat in 24 of the 50 void and
+    # hanging-sleeper records of seeds 500-524; fitted down to 6 Hz alone it
+    # fell into a worse minimum on void seed 536 (0.151 against 0.135 mm)
     "void_zone": Model("void_zone", ("depth_mm", "length_m", "position", "frequency_hz", "decay_s"),
-                       _void_start, ((0.0, 15.0), (1.1, 9.0), (-0.9, 0.9), (15.0, 200.0), (0.003, 0.2)),
+                       _void_start, _void_bounds(15.0),
                        _void_design, coefficients=("cos_mm", "sin_mm"), load_dependent=True,
                        kinematics=False, nests=("track_grid_resonance",), defining="z_void_mm",
-                       polish=4, min_explained=MIN_EXPLAINED_UNMATCHED),
+                       polish=4, min_explained=MIN_EXPLAINED_UNMATCHED,
+                       alternative_bounds=_void_bounds(6.0)),
     "nonlinear_foundation": Model("nonlinear_foundation", ("stiffening_ratio", "engage_mm"),
                                   _stiffening_start, ((0.0, 6.0), (0.01, 10.0)), _nonlinear_design,
                                   load_dependent=True, kinematics=False,
@@ -936,6 +955,9 @@ class ExtensionFit:
         RMS residual [mm].
     n_params : int
         Parameters charged in the BIC beyond the base model's.
+    bounds : tuple of (lo, hi)
+        The bounds of the extra parameters it was fitted within (the model's
+        ``bounds`` or ``alternative_bounds``).
     """
 
     name: str
@@ -947,6 +969,7 @@ class ExtensionFit:
     n_params: int
     theta: np.ndarray = field(repr=False, default=None)
     coefficients: np.ndarray = field(repr=False, default=None)
+    bounds: tuple = field(repr=False, default=None)
 
 
 def _linear(A, b):
@@ -1028,8 +1051,15 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
     -----
     A load-dependent model on a record of more than ``COARSE_AXLES`` active
     axles refines the starts that its grid picks on the samples of
-    :func:`spread_bogies` only, and the best of them on all samples.
+    :func:`spread_bogies` only, and the best of them on all samples. A model
+    with ``alternative_bounds`` is fitted from its grid within both regions,
+    the better kept; from ``theta0`` within ``bounds`` only.
     """
+    if model.alternative_bounds is not None and theta0 is None:
+        fitted = [fit_model(replace(model, bounds=b, alternative_bounds=None), ctx,
+                            base_theta=base_theta, fits=fits, max_nfev=max_nfev)
+                  for b in (model.bounds, model.alternative_bounds)]
+        return min(fitted, key=lambda f: f.rms_mm)
     s = ctx.start
     fits = fits or {}
     if theta0 is not None:
@@ -1098,7 +1128,7 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
     if model.coefficients:
         se.update(zip(model.coefficients, _coefficient_se(model, ctx, x, loads, r)))
     return ExtensionFit(model.name, params, se, loads, pred,
-                        float(np.sqrt(np.mean(r ** 2))), model.n_params, x, coef)
+                        float(np.sqrt(np.mean(r ** 2))), model.n_params, x, coef, model.bounds)
 
 
 def polished_starts(cost, L_m, n):
@@ -1289,6 +1319,8 @@ def holdout_rms(model, ctx, fitted):
     fit to all samples.
     """
     sq = 0.0
+    # within the bounds the fit to all samples kept (Model.alternative_bounds)
+    model = replace(model, bounds=fitted.bounds or model.bounds)
     known = replace(ctx, known_loads_kN=fitted.loads_kN)
     for k in (0, 1):
         train, test = known.subset(ctx.fold == k), known.subset(ctx.fold != k)
