@@ -870,6 +870,7 @@ def _no_start(ctx, fits):
 
 BASE = Model("eq10", (), _no_start, (), _base_design)
 
+
 def _void_bounds(f_min_hz):
     """Bounds of the void's depth [mm], length [m], the sensor's place in it
     [-], its ringing's frequency (from ``f_min_hz``) [Hz] and decay time [s]."""
@@ -1230,7 +1231,8 @@ def noise_warnings(ctx):
     ratio = ctx.noise_mm / ctx.difference_noise_mm if ctx.difference_noise_mm > 0 else float("nan")
     if not ratio > MAX_QUIET_TO_DIFFERENCE_NOISE:
         return ()
-    return (f"the samples before the first axle scatter by {ctx.noise_mm:.4f} mm, {ratio:.0f} times "
+    # quiet_samples takes the tail after the train too where the lead-in is short
+    return (f"the samples clear of the train scatter by {ctx.noise_mm:.4f} mm, {ratio:.0f} times "
             f"the record's sample-to-sample noise level ({ctx.difference_noise_mm:.4f} mm): they "
             "are not quiet (a passage timed too late, or a disturbance before the train), and every "
             "threshold, a multiple of that noise, is as much too lenient",)
