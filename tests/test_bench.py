@@ -23,3 +23,11 @@ def test_diagnose_benchmark_runs_against_all_samples(capsys):
     out = capsys.readouterr().out
     assert "ICE1-3: 12 axles" in out and "ratio all samples / spread bogies" in out
     assert out.split("same verdict")[1].split()[0] == "True"
+
+
+def test_the_void_support_benchmark_keeps_the_findings(capsys):
+    # clean seed 1 (2 vehicles): the void is fitted on every record
+    bench.bench_void_support(cause="clean", seed=1)
+    out = capsys.readouterr().out
+    assert "ratio none kept / kept" in out
+    assert out.split("same findings")[1].split()[0] == "True"

@@ -255,6 +255,34 @@ def test_samples_the_fit_could_not_use_are_not_analysed():
     assert not verify_fit(fit, train).compared[held].any()
 
 
+def test_a_kept_void_support_is_the_one_its_parameters_give():
+    # the void's support is kept per context for the finite differences that
+    # step only its ringing; every parameter that moves it must be in the key
+    from trackid import synth
+    from trackid.diagnose import VOID_SUPPORTS_KEPT, void_support
+    from trackid.trains import load_train
+
+    train = load_train("RBDe560")
+    ctx = context_from_fit(fit_record(synth.elastic_line_record(train, speed_m_s=30, L_m=0.7, seed=4),
+                                      train))
+    th = dict(L_m=0.7, shift_s=ctx.start["shift_s"], speed_m_s=ctx.start["speed_m_s"], depth_mm=0.5,
+              length_m=2.5, position=0.2)
+    loads = np.asarray(ctx.start["state_loads_kN"], float)
+    first = void_support(ctx, th, loads)
+    assert void_support(ctx, th, loads) is first
+    steps = dict(L_m=0.02, shift_s=2e-3, speed_m_s=0.3, depth_mm=0.2, length_m=0.3, position=0.2)
+    for name, step in steps.items():
+        moved = {**th, name: th[name] + step}
+        kept, fresh = void_support(ctx, moved, loads), void_support(replace(ctx), moved, loads)
+        assert not np.allclose(kept[0], first[0]), name
+        np.testing.assert_array_equal(kept[0], fresh[0])
+        np.testing.assert_array_equal(kept[1], fresh[1])
+    heavier = void_support(ctx, th, 1.5 * loads)
+    np.testing.assert_array_equal(heavier[0], void_support(replace(ctx), th, 1.5 * loads)[0])
+    assert not np.allclose(heavier[0], first[0])
+    assert len(ctx.void_supports) == VOID_SUPPORTS_KEPT
+
+
 @pytest.mark.parametrize("cause, seed", [("clean", 201), ("track_grid_resonance", 2)])
 def test_a_steady_hum_is_the_sensors_not_the_track_grids(cause, seed):
     # 5 um of 60 Hz mains hum (the generator's is 2 um at 50 Hz): a ringing

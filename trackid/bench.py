@@ -1,4 +1,4 @@
-"""Benchmarks: ``python -m trackid.bench fit|simulate|survey|void|diagnose``.
+"""Benchmarks: ``python -m trackid.bench fit|simulate|survey|void|diagnose|void_support``.
 
 Figures are wall times on this machine, and ratios against a baseline run in the
 same process, because shared machines are noisy. Nothing here is a test.
@@ -209,8 +209,37 @@ def bench_diagnose(repeat=1, vehicles=14):
     print_rows(rows)
 
 
+def bench_void_support(repeat=1, cause="hanging_sleepers", seed=517):
+    """Diagnose one hidden-cause record (default hanging-sleeper seed 517: 2.2 mm
+    under 5 sleepers, ringing at 6 Hz) and, as the baseline, the same with no
+    void support kept (``VOID_SUPPORTS_KEPT`` 0: every finite difference of the
+    void's ringing solves its support again)."""
+    import json
+    from unittest import mock
+
+    from . import diagnose as diag
+    from .hidden import hidden_cause_record
+    from .identify import fit_record
+
+    record, train, _ = hidden_cause_record(cause, seed=seed)
+    fit = fit_record(record, train)
+    t_kept, d = best_of(lambda: diag.diagnose(fit), repeat)
+    with mock.patch.object(diag, "VOID_SUPPORTS_KEPT", 0):
+        t_none, again = best_of(lambda: diag.diagnose(fit), repeat)
+    # the findings, every figure but the times
+    kept, none = ([json.dumps({k: v for k, v in f.to_dict().items() if k != "seconds"}, default=str)
+                   for f in x.findings] for x in (d, again))
+    rows = [("record", f"{cause} seed {seed}, {train.id}: {train.n_axles} axles"),
+            ("diagnose, void supports kept", f"{t_kept:.1f} s (void {d.finding('void_zone').seconds:.1f} s)"),
+            ("diagnose, none kept (baseline)",
+             f"{t_none:.1f} s (void {again.finding('void_zone').seconds:.1f} s)"),
+            ("ratio none kept / kept", f"{t_none / t_kept:.2f}"),
+            ("same findings", str(kept == none))]
+    print_rows(rows)
+
+
 STAGES = {"fit": bench_fit, "simulate": bench_simulate, "survey": bench_survey,
-          "void": bench_void, "diagnose": bench_diagnose}
+          "void": bench_void, "diagnose": bench_diagnose, "void_support": bench_void_support}
 
 
 def main(argv=None):

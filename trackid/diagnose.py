@@ -227,6 +227,10 @@ class Context:
         The record's sample-to-sample noise level
         (:func:`trackid.passage.noise_level`), against which ``noise_mm`` is
         checked (:func:`noise_warnings`) [mm].
+    void_supports : dict
+        The last :data:`VOID_SUPPORTS_KEPT` void supports computed on these
+        samples (:func:`void_support`), by their parameters; not copied by
+        ``replace``.
     """
 
     t_s: np.ndarray
@@ -248,6 +252,7 @@ class Context:
     zero_change: dict = field(default_factory=dict)
     zero_step_mm: np.ndarray = None
     difference_noise_mm: float = float("nan")
+    void_supports: dict = field(default_factory=dict, init=False, repr=False)
 
     @property
     def active(self):
@@ -734,11 +739,38 @@ def _damped_design(ctx, th, loads):
             _offset(ctx), None)
 
 
+#: Void supports a Context keeps (:func:`void_support`): least_squares'
+#: finite differences step the ringing's frequency and decay, which leave the
+#: support as it was, after the four parameters that move it.
+VOID_SUPPORTS_KEPT = 6
+
+
+def void_support(ctx, th, loads):
+    """:func:`void_columns` at the samples of ``ctx`` for the void of ``th``
+    (``L_m``, ``shift_s``, ``speed_m_s``, ``depth_mm``, ``length_m``,
+    ``position``) under the contact states of ``loads`` [kN].
+
+    The result is kept in ``ctx.void_supports`` and returned again (the same
+    arrays, not to be written to) for the same parameters and loads.
+    """
+    key = tuple(float(th[n]) for n in ("L_m", "shift_s", "speed_m_s", "depth_mm", "length_m",
+                                       "position")) + (np.asarray(loads, float).tobytes(),)
+    kept = ctx.void_supports
+    support = kept.pop(key, None)
+    if support is None:
+        rel = ctx.relative_m(th["shift_s"], th["speed_m_s"])
+        centre, half = _void_centre(th), 0.5 * th["length_m"]
+        support = void_columns(rel, th["L_m"], ctx.ei, depth_m=th["depth_mm"] * 1e-3,
+                               start_m=centre - half, end_m=centre + half, loads_kN=loads)
+    kept[key] = support                    # the most recently used last
+    while len(kept) > VOID_SUPPORTS_KEPT:
+        kept.pop(next(iter(kept)))
+    return support
+
+
 def _void_design(ctx, th, loads):
     rel = ctx.relative_m(th["shift_s"], th["speed_m_s"])
-    centre, half = _void_centre(th), 0.5 * th["length_m"]
-    cols, gap = void_columns(rel, th["L_m"], ctx.ei, depth_m=th["depth_mm"] * 1e-3,
-                             start_m=centre - half, end_m=centre + half, loads_kN=loads)
+    cols, gap = void_support(ctx, th, loads)
     # a rail that spans the void and closes it rings at the span's frequency
     # (seeds/000 Fig. 6-7): the same wave packets as a ringing track grid
     ringing = ringing_columns(-rel / th["speed_m_s"], th["frequency_hz"], th["decay_s"])
