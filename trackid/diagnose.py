@@ -540,26 +540,30 @@ def _thinned(travel, step_m):
     return np.unique(np.r_[keep, travel.size - 1])
 
 
+#: Samples whose support solutions are applied at once (:func:`_support_solve`).
+SUPPORT_CHUNK = 256
+
+
 def _support_solve(gvv, over, below, above, rhs):
     """Solve (I + G beta) X = rhs for every sample, rhs (n, nv, k).
 
     The matrix depends on the sample only through its contact states
     ``over``, and few samples differ in them (a wheel closes the gap over a
-    handful of points at a time): one solve per distinct set of states, for
-    all of its samples' right-hand sides together.
+    handful of points at a time): one inverse per distinct set of states
+    (all in one call), applied to the right-hand sides of its samples.
     """
     # rows of states as bytes (np.unique along an axis of booleans is 100 times slower)
     packed = np.ascontiguousarray(np.packbits(over, axis=1))
     _, first, which = np.unique(packed.view(np.dtype((np.void, packed.shape[1])))[:, 0],
                                 return_index=True, return_inverse=True)
     beta = np.where(over[first], above, below)                         # (u, nv)
-    m = np.eye(gvv.shape[0])[None] + gvv[None] * beta[:, None, :]
-    n, nv, k = rhs.shape
+    inverse = np.linalg.inv(np.eye(gvv.shape[0])[None] + gvv[None] * beta[:, None, :])
     out = np.empty_like(rhs)
-    for state, rows in enumerate(np.split(np.argsort(which, kind="stable"),
-                                          np.cumsum(np.bincount(which))[:-1])):
-        b = rhs[rows].transpose(1, 0, 2).reshape(nv, -1)
-        out[rows] = np.linalg.solve(m[state], b).reshape(nv, rows.size, k).transpose(1, 0, 2)
+    # in chunks of samples: the gathered inverses of a whole train would take
+    # n nv^2 doubles
+    for lo in range(0, rhs.shape[0], SUPPORT_CHUNK):
+        rows = slice(lo, lo + SUPPORT_CHUNK)
+        out[rows] = inverse[which[rows]] @ rhs[rows]
     return out
 
 
