@@ -29,5 +29,5 @@ def test_the_void_support_benchmark_keeps_the_findings(capsys):
     # clean seed 1 (2 vehicles): the void is fitted on every record
     bench.bench_void_support(cause="clean", seed=1)
     out = capsys.readouterr().out
-    assert "ratio none kept / kept" in out
+    assert "active sets started cold (baseline)" in out and "no void support kept" in out
     assert out.split("same findings")[1].split()[0] == "True"

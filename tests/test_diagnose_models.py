@@ -209,14 +209,41 @@ def test_the_elastic_line_and_the_ringing_drop_only_what_lies_beyond_their_reach
 
 
 def test_the_support_is_solved_once_per_set_of_contact_states():
-    from trackid.diagnose import _support_solve
+    from trackid.diagnose import _support_apply, _support_inverse
     rng = np.random.default_rng(5)
     n, nv = 300, 12
     gvv = 0.05 * rng.random((nv, nv))
     over = np.zeros((n, nv), bool)
     over[100:200, 4:8] = rng.random((100, 4)) > 0.5          # a few sets of states
     rhs = rng.random((n, nv, 3))
-    ours = _support_solve(gvv, over, -1.0, 0.0, rhs)
+    inverses, which = inverse = _support_inverse(gvv, over, -1.0, 0.0)
+    assert len(inverses) == np.unique(over, axis=0).shape[0] < 20
+    ours = _support_apply(inverse, rhs)
     for i in (0, 101, 150, 199, 299):
         m = np.eye(nv) + gvv * np.where(over[i], 0.0, -1.0)[None, :]
         assert ours[i] == pytest.approx(np.linalg.solve(m, rhs[i]), rel=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["void", "stiffening"])
+def test_the_contact_states_end_where_they_end_from_any_start(kind):
+    # the support law is monotone: the active set started from the last
+    # solve's states, or from states far from the solution, ends at the
+    # same ones, and the columns are the same to the last bit
+    from trackid.diagnose import bilinear_support_columns
+    rel = whole_train_relative_m(n_axles=8)
+    loads = np.random.default_rng(4).uniform(60.0, 110.0, rel.shape[1])
+    kw = (dict(depth_m=1.5e-3, start_m=-1.2, end_m=1.6) if kind == "void"
+          else dict(depth_m=0.4e-3, start_m=-2.5, end_m=2.5, below=0.0, above=1.5, spacing_m=0.25))
+    cold = bilinear_support_columns(rel, 0.75, EI, loads_kN=loads, **kw)
+    states = {}
+    first = bilinear_support_columns(rel, 0.75, EI, loads_kN=loads, states=states, **kw)
+    (shape, found), = states.items()
+    assert 0 < found.mean() < 1                       # some points closed, some open
+    for start in (found, ~found, np.ones(shape, bool),
+                  np.random.default_rng(5).random(shape) > 0.5):
+        states = {shape: start}
+        again = bilinear_support_columns(rel, 0.75, EI, loads_kN=loads, states=states, **kw)
+        for a, b, c in zip(cold, first, again):
+            np.testing.assert_array_equal(a, b)
+            np.testing.assert_array_equal(a, c)
+        np.testing.assert_array_equal(states[shape], found)

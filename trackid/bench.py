@@ -211,9 +211,11 @@ def bench_diagnose(repeat=1, vehicles=14):
 
 def bench_void_support(repeat=1, cause="hanging_sleepers", seed=517):
     """Diagnose one hidden-cause record (default hanging-sleeper seed 517: 2.2 mm
-    under 5 sleepers, ringing at 6 Hz) and, as the baseline, the same with no
-    void support kept (``VOID_SUPPORTS_KEPT`` 0: every finite difference of the
-    void's ringing solves its support again)."""
+    under 5 sleepers, ringing at 6 Hz) and, as baselines, the same with the
+    bilinear supports' active sets started cold (from the uniform rail's
+    contact states at every solve) and then with no void support kept either
+    (``VOID_SUPPORTS_KEPT`` 0: every finite difference of the void's ringing
+    solves its support again)."""
     import json
     from unittest import mock
 
@@ -223,18 +225,21 @@ def bench_void_support(repeat=1, cause="hanging_sleepers", seed=517):
 
     record, train, _ = hidden_cause_record(cause, seed=seed)
     fit = fit_record(record, train)
-    t_kept, d = best_of(lambda: diag.diagnose(fit), repeat)
-    with mock.patch.object(diag, "VOID_SUPPORTS_KEPT", 0):
-        t_none, again = best_of(lambda: diag.diagnose(fit), repeat)
+    warm = diag.bilinear_support_columns
+    runs = {"diagnose": best_of(lambda: diag.diagnose(fit), repeat)}
+    with mock.patch.object(diag, "bilinear_support_columns",
+                           lambda *a, states=None, **kw: warm(*a, **kw)):
+        runs["active sets started cold (baseline)"] = best_of(lambda: diag.diagnose(fit), repeat)
+        with mock.patch.object(diag, "VOID_SUPPORTS_KEPT", 0):
+            runs["and no void support kept (baseline)"] = best_of(lambda: diag.diagnose(fit), repeat)
     # the findings, every figure but the times
-    kept, none = ([json.dumps({k: v for k, v in f.to_dict().items() if k != "seconds"}, default=str)
-                   for f in x.findings] for x in (d, again))
-    rows = [("record", f"{cause} seed {seed}, {train.id}: {train.n_axles} axles"),
-            ("diagnose, void supports kept", f"{t_kept:.1f} s (void {d.finding('void_zone').seconds:.1f} s)"),
-            ("diagnose, none kept (baseline)",
-             f"{t_none:.1f} s (void {again.finding('void_zone').seconds:.1f} s)"),
-            ("ratio none kept / kept", f"{t_none / t_kept:.2f}"),
-            ("same findings", str(kept == none))]
+    findings = [[json.dumps({k: v for k, v in f.to_dict().items() if k != "seconds"}, default=str)
+                 for f in d.findings] for _, d in runs.values()]
+    t0 = runs["diagnose"][0]
+    rows = [("record", f"{cause} seed {seed}, {train.id}: {train.n_axles} axles")]
+    rows += [(label, f"{t:.1f} s (void {d.finding('void_zone').seconds:.1f} s), ratio {t / t0:.2f}")
+             for label, (t, d) in runs.items()]
+    rows.append(("same findings", str(all(f == findings[0] for f in findings))))
     print_rows(rows)
 
 

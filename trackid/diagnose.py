@@ -231,6 +231,10 @@ class Context:
         The last :data:`VOID_SUPPORTS_KEPT` void supports computed on these
         samples (:func:`void_support`), by their parameters; not copied by
         ``replace``.
+    contact_states : dict
+        The bilinear supports' last contact states on these samples, by
+        model (``states`` of :func:`bilinear_support_columns`); not copied by
+        ``replace``.
     """
 
     t_s: np.ndarray
@@ -253,6 +257,7 @@ class Context:
     zero_step_mm: np.ndarray = None
     difference_noise_mm: float = float("nan")
     void_supports: dict = field(default_factory=dict, init=False, repr=False)
+    contact_states: dict = field(default_factory=dict, init=False, repr=False)
 
     @property
     def active(self):
@@ -434,7 +439,8 @@ def boussinesq_columns(rel_m, distance_m):
 
 
 def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_kN, below=-1.0,
-                             above=0.0, spacing_m=0.15, step_m=0.08, max_iterations=20):
+                             above=0.0, spacing_m=0.15, step_m=0.08, max_iterations=20,
+                             states=None):
     """Static deflection at the sensor where the support is bilinear, Eq. (1) solved exactly.
 
     The rail is the infinite Winkler beam of Eq. (7)-(9) (modulus k of L_m)
@@ -448,7 +454,8 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
     (I + G k h beta) u_v = u_0 + G k h D (above - below) depth, u_0 the
     deflection of the uniform rail under the loads; the states are found by
     an active set per sample. Given the states, the deflection is linear in
-    the loads.
+    the loads. The support law is monotone, so the states are unique: the
+    active set may start anywhere (``states``) and ends at the same ones.
 
     Parameters
     ----------
@@ -468,6 +475,15 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
     step_m : float
         The solve is made at samples this far apart in train travel and
         interpolated linearly between them [m].
+    max_iterations : int
+        Passes of the active set at most.
+    states : dict, optional
+        Contact states of earlier solves by the shape (samples, points) of
+        the discretised zone: where this solve's shape is there, its active
+        set starts from them (a fit's next evaluation closes nearly the
+        same points), and it is updated with the states found. The
+        columns do not depend on it unless the active set fails to settle
+        from there: then it starts again from the uniform rail's states.
 
     Returns
     -------
@@ -481,7 +497,8 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
     if keep.size < travel.size:
         cols, gap = bilinear_support_columns(
             rel_m[keep], L_m, ei, depth_m=depth_m, start_m=start_m, end_m=end_m, loads_kN=loads_kN,
-            below=below, above=above, spacing_m=spacing_m, step_m=0.0, max_iterations=max_iterations)
+            below=below, above=above, spacing_m=spacing_m, step_m=0.0, max_iterations=max_iterations,
+            states=states)
         at = lambda y: np.interp(travel, travel[keep], y)
         return np.column_stack([at(c) for c in cols.T]), at(gap)
     length = end_m - start_m
@@ -507,14 +524,24 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
     gsv = green(xv) * k * h                                            # (nv,)
     u0 = np.einsum("nvm,nm->nv", gva, loads_near * 1e3)                # (n, nv) m
     bend = lambda over: (above - below) * (gvv @ (over * depth_m).T).T[..., None]
-    over = u0 > depth_m
-    for _ in range(max_iterations):
-        uv = _support_solve(gvv, over, below, above, u0[..., None] + bend(over))[..., 0]
-        new = uv > depth_m
-        if np.array_equal(new, over):
+    cold = u0 > depth_m
+    starts = [cold] if states is None or cold.shape not in states else [states[cold.shape], cold]
+    for over in starts:
+        inverse = settled = None
+        for _ in range(max_iterations):
+            inverse = _support_inverse(gvv, over, below, above)
+            new = _support_apply(inverse, u0[..., None] + bend(over))[..., 0] > depth_m
+            settled = np.array_equal(new, over)
+            if settled:
+                break
+            over = new
+        if settled:
             break
-        over = new
-    sol = _support_solve(gvv, over, below, above, np.concatenate([gva, bend(over)], axis=2))
+    if not settled:        # the last pass moved the states: solve at the new ones
+        inverse = _support_inverse(gvv, over, below, above)
+    if states is not None:
+        states[over.shape] = over
+    sol = _support_apply(inverse, np.concatenate([gva, bend(over)], axis=2))
     beta = np.where(over, above, below)
     # sensor: u_s = u_0,s - gsv (beta u_v - D (above - below) depth)
     change = np.einsum("v,nv,nvm->nm", gsv, beta, sol[..., :-1])
@@ -540,30 +567,36 @@ def _thinned(travel, step_m):
     return np.unique(np.r_[keep, travel.size - 1])
 
 
-#: Samples whose support solutions are applied at once (:func:`_support_solve`).
+#: Samples whose support solutions are applied at once (:func:`_support_apply`).
 SUPPORT_CHUNK = 256
 
 
-def _support_solve(gvv, over, below, above, rhs):
-    """Solve (I + G beta) X = rhs for every sample, rhs (n, nv, k).
+def _support_inverse(gvv, over, below, above):
+    """(I + G beta)^-1 of every distinct set of contact states ``over`` (n, nv)
+    and which of them each sample has: (inverses (u, nv, nv), index (n,)).
 
-    The matrix depends on the sample only through its contact states
-    ``over``, and few samples differ in them (a wheel closes the gap over a
-    handful of points at a time): one inverse per distinct set of states
-    (all in one call), applied to the right-hand sides of its samples.
+    The matrix depends on the sample only through its contact states, and
+    few samples differ in them (a wheel closes the gap over a handful of
+    points at a time): one inverse per distinct set, all in one call.
     """
     # rows of states as bytes (np.unique along an axis of booleans is 100 times slower)
     packed = np.ascontiguousarray(np.packbits(over, axis=1))
     _, first, which = np.unique(packed.view(np.dtype((np.void, packed.shape[1])))[:, 0],
                                 return_index=True, return_inverse=True)
     beta = np.where(over[first], above, below)                         # (u, nv)
-    inverse = np.linalg.inv(np.eye(gvv.shape[0])[None] + gvv[None] * beta[:, None, :])
+    return np.linalg.inv(np.eye(gvv.shape[0])[None] + gvv[None] * beta[:, None, :]), which
+
+
+def _support_apply(inverse, rhs):
+    """X = (I + G beta)^-1 rhs for every sample, rhs (n, nv, k), with
+    ``inverse`` from :func:`_support_inverse`."""
+    inverses, which = inverse
     out = np.empty_like(rhs)
     # in chunks of samples: the gathered inverses of a whole train would take
     # n nv^2 doubles
     for lo in range(0, rhs.shape[0], SUPPORT_CHUNK):
         rows = slice(lo, lo + SUPPORT_CHUNK)
-        out[rows] = inverse[which[rows]] @ rhs[rows]
+        out[rows] = inverses[which[rows]] @ rhs[rows]
     return out
 
 
@@ -765,7 +798,8 @@ def void_support(ctx, th, loads):
         rel = ctx.relative_m(th["shift_s"], th["speed_m_s"])
         centre, half = _void_centre(th), 0.5 * th["length_m"]
         support = void_columns(rel, th["L_m"], ctx.ei, depth_m=th["depth_mm"] * 1e-3,
-                               start_m=centre - half, end_m=centre + half, loads_kN=loads)
+                               start_m=centre - half, end_m=centre + half, loads_kN=loads,
+                               states=ctx.contact_states.setdefault("void_zone", {}))
     kept[key] = support                    # the most recently used last
     while len(kept) > VOID_SUPPORTS_KEPT:
         kept.pop(next(iter(kept)))
@@ -792,7 +826,7 @@ def _nonlinear_design(ctx, th, loads):
     cols, bend = bilinear_support_columns(
         rel, th["L_m"], ctx.ei, depth_m=th["engage_mm"] * 1e-3, start_m=-STIFFENING_ZONE_M,
         end_m=STIFFENING_ZONE_M, loads_kN=loads, below=0.0, above=th["stiffening_ratio"],
-        spacing_m=0.25)
+        spacing_m=0.25, states=ctx.contact_states.setdefault("nonlinear_foundation", {}))
     return cols, _offset(ctx), bend
 
 
