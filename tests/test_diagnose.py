@@ -57,6 +57,8 @@ def test_clean_record_has_no_cause():
     d, _ = diagnosed("clean", 1)
     assert d.verdict == "none"
     assert d.base.rms_mm < 1.3 * d.noise_mm
+    # the void was fitted, and the supports kept for its fit are not carried
+    assert d.finding("void_zone").seconds > 0 and d.context.void_supports == {}
 
 
 def test_a_finding_beats_the_base_in_rms_bic_and_held_out_bogies():

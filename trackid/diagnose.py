@@ -1839,11 +1839,16 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
                 before, ho = ho_base, holdout_rms(EXTENSIONS[f.cause], ctx, fits[f.cause])
             findings[i] = replace(f, holdout_rms_before_mm=before, holdout_rms_after_mm=ho,
                                   seconds=f.seconds + time.perf_counter() - t0)
-    return Diagnosis(fit.record, fit.channel_fit(channel).name, base, tuple(findings),
-                     verdict(findings, ctx.noise_mm, base.rms_mm), ctx.noise_mm, ctx, fits,
-                     residual_analysis(ctx, base), time.perf_counter() - t_start,
-                     base_as_read=None if base is as_read else as_read,
-                     warnings=tuple(f"trackid fit: {w}" for w in fit.warnings) + noise_warnings(read))
+    out = Diagnosis(fit.record, fit.channel_fit(channel).name, base, tuple(findings),
+                    verdict(findings, ctx.noise_mm, base.rms_mm), ctx.noise_mm, ctx, fits,
+                    residual_analysis(ctx, base), time.perf_counter() - t_start,
+                    base_as_read=None if base is as_read else as_read,
+                    warnings=tuple(f"trackid fit: {w}" for w in fit.warnings) + noise_warnings(read))
+    # the kept supports serve the fits: a diagnosis does not carry them (23 MB on 56 axles)
+    for c in (read, ctx):
+        c.void_supports.clear()
+        c.contact_states.clear()
+    return out
 
 
 def new_finding(ctx, base, cause, ext, seconds):
