@@ -524,20 +524,24 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
     gsv = green(xv) * k * h                                            # (nv,)
     u0 = np.einsum("nvm,nm->nv", gva, loads_near * 1e3)                # (n, nv) m
     bend = lambda over: (above - below) * (gvv @ (over * depth_m).T).T[..., None]
-    cold = u0 > depth_m
-    starts = [cold] if states is None or cold.shape not in states else [states[cold.shape], cold]
-    for over in starts:
-        inverse = settled = None
+
+    def settle(over):
+        # the active set from ``over``: the states it settles at and their
+        # inverse, or the states of its last pass and None
         for _ in range(max_iterations):
             inverse = _support_inverse(gvv, over, below, above)
             new = _support_apply(inverse, u0[..., None] + bend(over))[..., 0] > depth_m
-            settled = np.array_equal(new, over)
-            if settled:
-                break
+            if np.array_equal(new, over):
+                return over, inverse
             over = new
-        if settled:
-            break
-    if not settled:        # the last pass moved the states: solve at the new ones
+        return over, None
+
+    cold = u0 > depth_m
+    kept = None if states is None else states.get(cold.shape)
+    over, inverse = settle(cold if kept is None else kept)
+    if inverse is None and kept is not None:       # the kept states did not settle
+        over, inverse = settle(cold)
+    if inverse is None:        # the last pass moved the states: solve at the new ones
         inverse = _support_inverse(gvv, over, below, above)
     if states is not None:
         states[over.shape] = over
