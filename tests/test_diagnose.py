@@ -1030,6 +1030,20 @@ def test_the_table_script_refuses_sizes_that_its_causes_lack(capsys):
     assert "'z_void_mm' is not NAME=VALUE" in capsys.readouterr().err
 
 
+def test_the_table_logs_every_findings_parameters_wrong_verdicts_too():
+    from trackid.diagnose_table import logged_diagnosis
+    record, train, _ = hidden_cause_record("speed_change", seed=2)
+    d = diagnose(fit_record(record, train), causes=("speed_change", "baseline_drift"), holdout=False)
+    # logged as a record hiding a drift: the verdict is wrong, the drift's fit is logged all the same
+    log = json.loads(json.dumps(logged_diagnosis(d, "baseline_drift"), default=float))
+    assert log["verdict"] == "speed_change"
+    for g in d.findings:
+        logged = log["findings"][g.cause]
+        assert logged["parameters"] == pytest.approx(g.parameters)
+        assert logged["se"].keys() == g.se.keys()
+    assert log["found"] == pytest.approx(d.finding("baseline_drift").parameters)
+
+
 def test_the_table_leaves_out_sizes_a_train_cannot_take():
     from trackid.diagnose_table import run_case, summarise
     # braking at 2.5 m/s^2 from 15.6 m/s the train stops inside the passage

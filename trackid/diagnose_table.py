@@ -65,14 +65,7 @@ def run_case(cause, seed, noise, sizes=None):
     except Exception as e:          # a refused record is a wrong verdict, logged
         out.update(verdict="error", error=f"{type(e).__name__}: {e}")
         return out
-    f = d.finding(expected_verdict(cause)) if cause != "clean" else None
-    out.update(verdict=d.verdict, diagnose_s=d.seconds, noise_mm=d.noise_mm,
-               base_rms_mm=(d.base_as_read or d.base).rms_mm,
-               found=f.parameters if f else {}, found_se=f.se if f else {},
-               # every finding's gain, so that a verdict rule can be studied on the log
-               findings={g.cause: {"explained_mm": g.explained_mm, "rms_after_mm": g.rms_after_mm,
-                                   "delta_bic": g.delta_bic, "candidate": bool(is_candidate(g, d.noise_mm))}
-                         for g in d.findings})
+    out.update(logged_diagnosis(d, cause))
     if cause in MEASURED_ON:
         sizes = {**(sizes or {}), **MEASURED_ON[cause]}
         out["reference_base_rms_mm"] = base_rms_mm(*hidden_cause_record(cause, seed=seed, noise=noise,
@@ -80,6 +73,21 @@ def run_case(cause, seed, noise, sizes=None):
     if cause in SWITCHED_OFF:
         out["twin_base_rms_mm"] = twin_base_rms_mm(cause, seed, noise, sizes)
     return out
+
+
+def logged_diagnosis(d, cause):
+    """The log's fields of diagnosis ``d`` of a record that hides ``cause``: the verdict, the
+    expected finding's parameters (``found``, ``found_se``) and every finding's gain, parameters
+    and standard errors, so that a verdict rule can be studied on the log, wrong verdicts too."""
+    f = d.finding(expected_verdict(cause)) if cause != "clean" else None
+    return dict(verdict=d.verdict, diagnose_s=d.seconds, noise_mm=d.noise_mm,
+                base_rms_mm=(d.base_as_read or d.base).rms_mm,
+                found=f.parameters if f else {}, found_se=f.se if f else {},
+                findings={g.cause: {"explained_mm": g.explained_mm, "rms_after_mm": g.rms_after_mm,
+                                    "delta_bic": g.delta_bic,
+                                    "candidate": bool(is_candidate(g, d.noise_mm)),
+                                    "parameters": g.parameters, "se": g.se}
+                          for g in d.findings})
 
 
 def twin_base_rms_mm(cause, seed, noise, sizes=None):
