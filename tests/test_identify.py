@@ -192,3 +192,17 @@ def test_a_value_a_hair_inside_its_bound_is_on_it():
     # at least 1e-6 in the value's unit about a bound of zero, relative beyond 1
     assert on_bound(5e-7, 0.0, 15.0) and not on_bound(5e-6, 0.0, 15.0)
     assert on_bound(40.0 - 2e-5, 40.0) and not on_bound(40.0 - 1e-4, 40.0)
+
+
+def test_a_variable_held_by_its_bound_does_not_stop_the_convergence_check():
+    from trackid.identify import step_within_errors
+    lo, hi = np.array([0.0, 0.25, -2.0]), np.array([500.0, 4.0, 40.0])
+    se = np.array([0.1, 1e-3, 0.01])
+    # the void depth pressed on its lower bound keeps a large step: ignored
+    x = np.array([95.0, 0.8, -2.0])
+    assert step_within_errors(x, np.array([1e-5, 1e-7, 5.0]), se, lo, hi)
+    # 1e-3 mm inside it, the same step is a fit that has not converged
+    x[2] = -2.0 + 1e-3
+    assert not step_within_errors(x, np.array([1e-5, 1e-7, 5.0]), se, lo, hi)
+    # an inner variable whose step exceeds a thousandth of its error
+    assert not step_within_errors(np.array([95.0, 0.8, 1.0]), np.array([1e-3, 0.0, 0.0]), se, lo, hi)

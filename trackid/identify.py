@@ -302,9 +302,11 @@ def on_bound(value, *bounds, rtol=1e-6):
 
     Within ``rtol`` of the bound's size (at least 1 in the value's unit) is on
     it: solvers end a hair inside a bound they run into (least_squares at
-    0.7999999999 m for a bound of 0.8 m).
+    0.7999999999 m for a bound of 0.8 m). Elementwise for arrays of values
+    and bounds.
     """
-    return any(abs(value - b) <= rtol * max(abs(b), 1.0) for b in bounds)
+    value = np.asarray(value, dtype=float)
+    return np.any([np.abs(value - b) <= rtol * np.maximum(np.abs(b), 1.0) for b in bounds], axis=0)
 
 
 @lru_cache(maxsize=16)
@@ -823,14 +825,31 @@ def _nlp(win, groups, n_groups, F0, L0, zv0, kin0, ei, fix_kinematics, prior=Non
     # errors (SQP may stop on a tiny step before its own tolerances are met);
     # variables held at a bound are not expected to step to zero
     step = -inv @ np.asarray(jtr).ravel()[free]
-    inner = (x[free] > lbx[free] + 1e-9) & (x[free] < ubx[free] - 1e-9)
-    tiny = np.all(np.abs(step[inner]) <= 1e-3 * np.sqrt(np.diag(cov_free))[inner])
+    tiny = step_within_errors(x[free], step, np.sqrt(np.diag(cov_free)), lbx[free], ubx[free])
     g0 = n_pad + g_pad
     status = str(stats.get("return_status", ""))
     return _NlpOut(x[:n], x[n_pad:n_pad + n_groups], x[g0:g0 + n_groups], tuple(x[-3:]),
                    cov, r[win.weight > 0] / win.weight[win.weight > 0], win, status,
                    bool(stats.get("success", False)) or bool(tiny),
                    int(stats.get("iter_count", -1)))
+
+
+def step_within_errors(x, step, se, lo, hi, share=1e-3):
+    """Whether the remaining Gauss-Newton ``step`` is far inside the standard errors.
+
+    Variables on a bound (:func:`on_bound`) are left out: the bound, not the
+    cost's minimum, holds them, so their Gauss-Newton step need not vanish.
+
+    Parameters
+    ----------
+    x, step, se, lo, hi : numpy.ndarray
+        The variables, the step, their standard errors and bounds, each in the
+        variable's own unit (kN, m, mm, s, m/s, m/s^2).
+    share : float
+        Largest step as a share of the standard error [-].
+    """
+    inner = ~on_bound(x, lo, hi)
+    return bool(np.all(np.abs(step[inner]) <= share * se[inner]))
 
 
 def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
