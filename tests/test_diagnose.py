@@ -780,8 +780,14 @@ def test_a_void_deeper_than_the_generators_range_is_named():
     assert f.rms_after_mm < 0.35 * d.base.rms_mm
     assert f.parameters["L_m"] == pytest.approx(truth["L_m"], rel=0.05)
     assert f.parameters["length_m"] == pytest.approx(truth["length_m"], rel=0.2)
-    # the rail spans the void: the depth is known only from below
-    assert f.parameters["z_void_lower_bound_mm"] == pytest.approx(truth["z_void_mm"], rel=0.1)
+    # the heaviest wheels barely close the gap: the fit ends either with the gap
+    # closed and its depth measured (session 30, on an AMD EPYC: 4.78 mm, BIC
+    # 36 below the open gap) or with it open and the depth known only from
+    # below (sessions before); which one moves with the machine's rounding.
+    # Either way the depth is the void's
+    closed = "z_void_lower_bound_mm" not in f.parameters
+    depth = f.parameters["z_void_mm" if closed else "z_void_lower_bound_mm"]
+    assert depth == pytest.approx(truth["z_void_mm"], rel=0.1)
 
 
 def test_a_soft_tracks_background_damping_is_found_in_a_clean_record():
