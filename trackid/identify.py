@@ -821,9 +821,8 @@ def _nlp(win, groups, n_groups, F0, L0, zv0, kin0, ei, fix_kinematics, prior=Non
     on = free[real]
     cov = np.zeros((on.size, on.size))
     cov[np.ix_(on, on)] = cov_free
-    # converged when the remaining Gauss-Newton step is far inside the standard
-    # errors (SQP may stop on a tiny step before its own tolerances are met);
-    # variables held at a bound are not expected to step to zero
+    # converged also when the remaining Gauss-Newton step is far inside the
+    # standard errors: SQP may stop on a tiny step before its own tolerances are met
     step = -inv @ np.asarray(jtr).ravel()[free]
     tiny = step_within_errors(x[free], step, np.sqrt(np.diag(cov_free)), lbx[free], ubx[free])
     g0 = n_pad + g_pad
