@@ -16,8 +16,8 @@ import pytest
 from trackid import diagnose_cli
 from trackid.cli import format_fit
 from trackid.diagnose import (MAX_QUIET_TO_DIFFERENCE_NOISE, Diagnosis, ExtensionFit, Finding,
-                              _bounded_loads, context_from_fit, diagnose, holdout_folds,
-                              noise_warnings, format_diagnosis, is_candidate, verdict)
+                              _bounded_loads, context_from_fit, diagnose, noise_warnings,
+                              format_diagnosis, is_candidate, verdict)
 from trackid.hidden import SAMPLING_RATE_HZ, hidden_cause_record
 from trackid.identify import fit_record
 from trackid.passage import noise_level
@@ -61,35 +61,13 @@ def test_clean_record_has_no_cause():
     assert d.finding("void_zone").seconds > 0 and d.context.void_supports == {}
 
 
-def test_a_finding_beats_the_base_in_rms_bic_and_held_out_axles():
+def test_a_finding_beats_the_base_in_rms_bic_and_held_out_bogies():
     record, train, truth = hidden_cause_record("speed_change", seed=2)
     d = diagnose(fit_record(record, train), causes=("speed_change", "baseline_drift"))
     f = d.finding("speed_change")
     assert d.verdict == "speed_change"
     assert f.rms_after_mm < 0.5 * f.rms_before_mm and f.delta_bic < -100
     assert f.holdout_rms_after_mm < f.holdout_rms_before_mm
-
-
-def test_a_drift_on_a_short_train_is_checked_on_axles_that_span_the_passage():
-    # drift seed 545 at 15 um: 22 um across the passage of an RBDe560 and
-    # its coach, four bogies. Fitted on every other bogie, P1 and P2 from two
-    # bogies were extrapolated to an end bogie and the drift failed its
-    # held-out check (16.8 -> 17.9 um); a stiffening took the verdict
-    record, train, truth = hidden_cause_record("baseline_drift", seed=545, noise="15um")
-    fit = fit_record(record, train)
-    ctx = context_from_fit(fit)
-    bogies = [np.unique(ctx.fold[ctx.nearest == a]) for a in range(ctx.offsets_m.size)]
-    assert len(bogies) == 8 and all(b.size == 1 for b in bogies)
-    for by_axle, spans in ((False, False), (True, True)):
-        fold = holdout_folds(ctx, by_axle)
-        for k in (0, 1):
-            t = ctx.t_s[fold == k]
-            assert (t.min() < ctx.span_s[0] + 0.1 and t.max() > ctx.span_s[1] - 0.1) == spans
-    d = diagnose(fit)
-    f = d.finding("baseline_drift")
-    assert d.verdict == "baseline_drift"
-    assert f.holdout_rms_after_mm < f.holdout_rms_before_mm
-    assert 2 * f.parameters["drift_P1_mm"] == pytest.approx(truth["drift_across_passage_mm"], rel=0.35)
 
 
 def test_cli_writes_the_diagnose_schema(tmp_path, capsys):

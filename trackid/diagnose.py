@@ -66,11 +66,9 @@ Gain is measured three ways: RMS before and after; the Bayesian information
 criterion, charged ln(n_eff) per extra parameter, where n_eff is the sample
 count of the residual treated as AR(1) noise, n (1 - rho) / (1 + rho) with rho
 its lag-1 autocorrelation (the samples of a 2.4 kHz record are not
-independent); and the RMS on held-out axles: fitted on every other bogie (on
-every other axle for the zero line and the acceleration, functions of time
-over the passage: :func:`holdout_folds`), the extension's parameters predict
-the others, whose loads alone are refitted (measured for the findings that
-could win the verdict, :func:`is_candidate`).
+independent); and the RMS on held-out axles: fitted on every other bogie, the
+extension's parameters predict the others, whose loads alone are refitted
+(measured for the findings that could win the verdict, :func:`is_candidate`).
 
 References
 ----------
@@ -186,8 +184,7 @@ class Context:
     offsets_m : numpy.ndarray
         Axle distances behind the first axle, passage order [m].
     fold : numpy.ndarray of int
-        Hold-out fold (0 or 1) of each sample: the parity of its nearest axle's
-        bogie (:func:`holdout_folds` also alternates axles).
+        Hold-out fold (0 or 1) of each sample: the parity of its nearest axle's bogie.
     noise_mm, noise_rho : float
         Noise level of the record [mm] and its lag-1 autocorrelation (see :func:`noise_model`).
     ei : float
@@ -686,9 +683,6 @@ class Model:
         besides ``bounds``; the better fit is kept (``bounds``' on a tie).
         From the grid's starts the one fit within the wider region can end in
         a worse minimum than within the narrower.
-    holdout_by_axle : bool
-        Its held-out folds alternate axles, not bogies (:func:`holdout_folds`):
-        its extra parameters are functions of time over the passage.
     """
 
     name: str
@@ -706,7 +700,6 @@ class Model:
     min_explained: float = MIN_EXPLAINED_TO_NOISE
     kinematic_start: Callable = None
     alternative_bounds: tuple = None
-    holdout_by_axle: bool = False
 
     @property
     def n_params(self):
@@ -961,18 +954,18 @@ def _void_bounds(f_min_hz):
 EXTENSIONS = {
     "baseline_drift": Model("baseline_drift", (), _no_start, (), _drift_design,
                             coefficients=("drift_P1_mm", "drift_P2_mm"),
-                            min_explained=MIN_EXPLAINED_UNMATCHED, holdout_by_axle=True),
+                            min_explained=MIN_EXPLAINED_UNMATCHED),
     # the step's time is searched over the splits of the samples (_step_start)
     "zero_line_step": Model("zero_line_step", ("step_at",), _step_start, ((-np.inf, np.inf),),
                             _step_design, coefficients=("step_mm",),
-                            min_explained=MIN_EXPLAINED_UNMATCHED, holdout_by_axle=True),
+                            min_explained=MIN_EXPLAINED_UNMATCHED),
     # from a constant speed and from trackid fit's passage: where a slow train
     # brakes hard the basins' timing moves by more than L and the fit from a
     # constant speed ends in another minimum (1.35 m/s^2 at 15.5 m/s found
     # as -0.12 m/s^2)
     "speed_change": Model("speed_change", ("acceleration_m_s2",), lambda ctx, fits: [[0.0]],
                           ((-MAX_ACCELERATION_M_S2, MAX_ACCELERATION_M_S2),), _base_design,
-                          min_explained=MIN_EXPLAINED_UNMATCHED, holdout_by_axle=True,
+                          min_explained=MIN_EXPLAINED_UNMATCHED,
                           kinematic_start=lambda ctx: [ctx.start["passage"]]),
     "foundation_damping": Model("foundation_damping", ("damping_MN_s_per_m2",),
                                 lambda ctx, fits: [[0.05], [0.3]], ((0.0, 5.0),), _damped_design),
@@ -1393,35 +1386,20 @@ def line_absorbed_mm(model, ctx, fitted, line, *, spread=3.0):
     return float(line["amplitude_mm"] * np.sqrt(taken / (2 * ctx.n)))
 
 
-def holdout_folds(ctx, by_axle=False):
-    """Hold-out fold (0 or 1) of each analysis sample: the parity of its nearest axle's bogie,
-    or with ``by_axle`` of the axle itself.
-
-    Folds of every other bogie keep a wheel's basin and ringing out of the
-    other fold's samples. A function of time over the passage (the zero
-    line, the acceleration) fitted on every other bogie of a short train is
-    extrapolated beyond its end bogies (a quadratic from two of four);
-    every other axle spans the passage in both folds.
-    """
-    return ctx.nearest % 2 if by_axle else ctx.fold
-
-
-def holdout_rms(model, ctx, fitted, *, by_axle=None):
-    """RMS on held-out axles [mm]: fitted on one fold, predicted on the other, both ways.
+def holdout_rms(model, ctx, fitted):
+    """RMS on held-out bogies [mm]: fitted on one fold, predicted on the other, both ways.
 
     The model's parameters and coefficients come from the fit to one fold;
     on the other only the wheel loads are refitted (they are the axles' own).
     The tails of the other fold's basins are modelled with the loads of the
-    fit to all samples. The folds are :func:`holdout_folds`, by axle where
-    ``by_axle`` (default ``model.holdout_by_axle``).
+    fit to all samples.
     """
     sq = 0.0
-    fold = holdout_folds(ctx, model.holdout_by_axle if by_axle is None else by_axle)
     # within the bounds the fit to all samples kept (Model.alternative_bounds)
     model = replace(model, bounds=fitted.bounds or model.bounds)
     known = replace(ctx, known_loads_kN=fitted.loads_kN)
     for k in (0, 1):
-        train, test = known.subset(fold == k), known.subset(fold != k)
+        train, test = known.subset(ctx.fold == k), known.subset(ctx.fold != k)
         if train.n < 50 or test.n < 50:
             return float("nan")
         f = fit_model(model, train, theta0=fitted.theta, max_nfev=10)
@@ -1782,7 +1760,7 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
     causes : sequence of str
         Cause ids to try (default all of DESIGN.md section 4).
     holdout : bool
-        Also measure the RMS on held-out axles, for the findings that
+        Also measure the RMS on held-out bogies, for the findings that
         could win the verdict (the others report NaN).
     progress : callable, optional
         Called with a line of text as each extension is fitted.
@@ -1853,19 +1831,16 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
     candidates = [i for i, f in enumerate(findings) if is_candidate(f, ctx.noise_mm)]
     if holdout and candidates:
         if progress:
-            progress(f"held-out axles for {', '.join(findings[i].cause for i in candidates)}")
-        ho_base = {}        # the base model's, on the folds of each kind
+            progress(f"held-out bogies for {', '.join(findings[i].cause for i in candidates)}")
+        ho_base = holdout_rms(BASE, ctx, base)
         for i in candidates:
-            f, model = findings[i], EXTENSIONS[findings[i].cause]
+            f = findings[i]
             t0 = time.perf_counter()
             if f.cause == "zero_line_step":      # the step against the record as read
-                before = holdout_rms(BASE, read, as_read, by_axle=model.holdout_by_axle)
-                ho = holdout_rms(model, read, fits[f.cause])
+                before = holdout_rms(BASE, read, as_read)
+                ho = holdout_rms(EXTENSIONS[f.cause], read, fits[f.cause])
             else:
-                by_axle = model.holdout_by_axle
-                if by_axle not in ho_base:
-                    ho_base[by_axle] = holdout_rms(BASE, ctx, base, by_axle=by_axle)
-                before, ho = ho_base[by_axle], holdout_rms(model, ctx, fits[f.cause])
+                before, ho = ho_base, holdout_rms(EXTENSIONS[f.cause], ctx, fits[f.cause])
             findings[i] = replace(f, holdout_rms_before_mm=before, holdout_rms_after_mm=ho,
                                   seconds=f.seconds + time.perf_counter() - t0)
     out = Diagnosis(fit.record, fit.channel_fit(channel).name, base, tuple(findings),
@@ -2134,5 +2109,5 @@ def format_diagnosis(d):
     lines += [f"cost     {d.seconds:.1f} s",
               "  rms in mm; needs: the rms an extension must explain to be named (its share of the "
               "noise); dBIC < 0 favours the extension (AR(1) effective sample count); "
-              "holdout: rms on held-out axles before -> after"]
+              "holdout: rms on held-out bogies before -> after"]
     return "\n".join(lines)
