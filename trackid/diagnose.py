@@ -899,20 +899,18 @@ def _resonance_start(ctx, fits):
     return [[f, T] for f in (15.0, 22.0, 30.0, 40.0, 55.0, 75.0, 100.0) for T in (0.01, 0.03)]
 
 
-def _step_start(ctx, fits, coarse=50):
+def _step_start(ctx, fits, best=3):
     # the step's time moves the model only when it crosses a sample, so it is
-    # searched, not optimised: the full model's cost (loads refitted, which
-    # take up part of a step within a bogie) at every ``coarse``-th split and
-    # at the base residual's best splits (step_scan), then at every split
-    # about the best of those
+    # searched, not optimised: the least-squares step at every split with the
+    # loads and the offset refitted (step_scan, at the base fit's kinematics;
+    # loads unbounded), then the full model's cost (loads within their bounds)
+    # at its ``best`` splits
     x = passage_time(ctx)
     theta = list(fits["eq10"].theta[:3])
-    cost = lambda k: step_cost(ctx, theta, 0.5 * (x[k] + x[k + 1]))     # noqa: E731
-    every = max(ctx.n // coarse, 1)
-    gain = step_scan(ctx.z_mm - fits["eq10"].prediction_mm)
-    first = set(range(0, ctx.n - 1, every)) | set(np.argsort(-gain, kind="stable")[:3].tolist())
-    best = min(first, key=cost)
-    k = min(range(max(best - every, 0), min(best + every, ctx.n - 2) + 1), key=cost)
+    A, E, _ = _base_design(ctx, dict(zip(BASE_PARAMS, theta)), ctx.start["loads_kN"])
+    gain = step_scan(ctx.z_mm, orthonormal_columns(np.hstack([A, E])))
+    k = min(np.argsort(-gain, kind="stable")[:best],
+            key=lambda k: step_cost(ctx, theta, 0.5 * (x[k] + x[k + 1])))
     return [[0.5 * (x[k] + x[k + 1])]]
 
 
@@ -924,18 +922,32 @@ def step_cost(ctx, theta, step_at):
     return float(r @ r)
 
 
-def step_scan(r):
-    """Sum of squares that a step after each sample explains in the residual ``r``.
+def orthonormal_columns(M, rtol=1e-10):
+    """An orthonormal basis (n, rank) of the columns of ``M`` (singular values
+    below ``rtol`` of the largest dropped: an axle without samples has a zero column)."""
+    U, sv, _ = np.linalg.svd(M, full_matrices=False)
+    return U[:, sv > rtol * sv[0]]
 
-    Element k is what the least-squares step between samples k and k + 1
-    (with a free offset) takes out of ``r``: S_k^2 n / (m (n - m)), S_k the
-    sum of the demeaned residual over the m = n - k - 1 samples after k
-    [as r^2]. Length n - 1.
+
+def step_scan(r, basis=None):
+    """Sum of squares that a step after each sample explains in ``r``, beyond the columns ``basis``.
+
+    Element k is what the least-squares step between samples k and k + 1,
+    fitted together with the orthonormal columns ``basis`` (n, p) (default
+    a free offset), takes out of ``r``: (s_k . r0)^2 / |s_k - U U^T s_k|^2,
+    s_k the indicator of the m = n - k - 1 samples after k, U the basis and
+    r0 = r - U U^T r. Both follow from sums over the samples after k, so
+    every split costs O(p) (with the offset alone, S_k^2 n / (m (n - m)),
+    S_k the sum of the demeaned residual after k). Length n - 1 [as r^2].
     """
     n = r.size
-    tail = np.cumsum((r - r.mean())[::-1])[::-1][1:]
-    m = np.arange(n - 1, 0, -1)
-    return tail ** 2 * n / (m * (n - m))
+    U = np.full((n, 1), 1.0 / np.sqrt(n)) if basis is None else basis
+    r0 = r - U @ (U.T @ r)
+    tail = np.cumsum(r0[::-1])[::-1][1:]
+    tail_u = np.cumsum(U[::-1], axis=0)[::-1][1:]
+    den = np.arange(n - 1, 0, -1) - np.sum(tail_u ** 2, axis=1)
+    # a split the basis already spans (den 0: a step the loads' columns make) gains nothing
+    return np.where(den > 1e-9, tail ** 2 / np.where(den > 1e-9, den, 1.0), 0.0)
 
 
 def _no_start(ctx, fits):
