@@ -569,17 +569,17 @@ def test_the_step_search_finds_a_step_under_an_axle():
     # step seed 523: the step falls 8 ms after the first axle's passage; the
     # search of session 30 (every 50th split and the offset-only scan's best)
     # put it 45 ms early, and the record less it showed an acceleration
-    from trackid.diagnose import (BASE, BASE_PARAMS, _base_design, fit_model, orthonormal_columns,
+    from trackid.diagnose import (BASE, _linear_system, fit_model, orthonormal_columns,
                                   passage_time, step_cost, step_scan)
 
     record, train, truth = hidden_cause_record("zero_line_step", seed=523)
     fit = fit_record(record, train)
     ctx = context_from_fit(fit)
     theta = list(fit_model(BASE, ctx).theta[:3])
-    A, E, _ = _base_design(ctx, dict(zip(BASE_PARAMS, theta)), ctx.start["loads_kN"])
+    A, E, f = _linear_system(BASE, ctx, theta, ctx.start["loads_kN"])
     U = orthonormal_columns(np.hstack([A, E]))
-    gain = step_scan(ctx.z_mm, U)
-    r0 = ctx.z_mm - U @ (U.T @ ctx.z_mm)
+    gain = step_scan(ctx.z_mm - f, U)
+    r0 = ctx.z_mm - f - U @ (U.T @ (ctx.z_mm - f))
     x = passage_time(ctx)
     for k in (0, 400, int(np.argmax(gain)), ctx.n - 2):
         assert r0 @ r0 - gain[k] == pytest.approx(step_cost(ctx, theta, 0.5 * (x[k] + x[k + 1])), rel=1e-9)

@@ -907,8 +907,8 @@ def _step_start(ctx, fits, best=3):
     # at its ``best`` splits
     x = passage_time(ctx)
     theta = list(fits["eq10"].theta[:3])
-    A, E, _ = _base_design(ctx, dict(zip(BASE_PARAMS, theta)), ctx.start["loads_kN"])
-    gain = step_scan(ctx.z_mm, orthonormal_columns(np.hstack([A, E])))
+    A, E, f = _linear_system(BASE, ctx, theta, ctx.start["loads_kN"])
+    gain = step_scan(ctx.z_mm - f, orthonormal_columns(np.hstack([A, E])))
     k = min(np.argsort(-gain, kind="stable")[:best],
             key=lambda k: step_cost(ctx, theta, 0.5 * (x[k] + x[k + 1])))
     return [[0.5 * (x[k] + x[k + 1])]]
@@ -1086,12 +1086,11 @@ def _bounded_loads(A, E, b, upper):
         held |= over
 
 
-def _evaluate(model, ctx, theta, state_loads, *, fixed_coefficients=None):
-    """Variable projection at ``theta``: (residual [mm], loads [kN], coefficients, prediction).
-
-    ``state_loads`` set the design of a load-dependent model. With
-    ``fixed_coefficients`` only the loads are solved for.
-    """
+def _linear_system(model, ctx, theta, state_loads):
+    """The columns of the loads A [mm/kN] and of the coefficients E at
+    ``theta``, and the fixed part f [mm] of the prediction, as the fit solves
+    for them: the loads of axles with no samples of their own are known (f)
+    or none (their columns zero)."""
     th = dict(zip(BASE_PARAMS + model.params, theta))
     A, E, f = model.design(ctx, th, state_loads)
     f = np.zeros(ctx.n) if f is None else f
@@ -1102,6 +1101,16 @@ def _evaluate(model, ctx, theta, state_loads, *, fixed_coefficients=None):
         if ctx.known_loads_kN is not None:
             f = f + A[:, off] @ ctx.known_loads_kN[off]
         A = A * ctx.active[None, :]
+    return A, E, f
+
+
+def _evaluate(model, ctx, theta, state_loads, *, fixed_coefficients=None):
+    """Variable projection at ``theta``: (residual [mm], loads [kN], coefficients, prediction).
+
+    ``state_loads`` set the design of a load-dependent model. With
+    ``fixed_coefficients`` only the loads are solved for.
+    """
+    A, E, f = _linear_system(model, ctx, theta, state_loads)
     b = ctx.z_mm - f
     if fixed_coefficients is None:
         loads, coef = _bounded_loads(A, E, b, ctx.max_loads_kN)
