@@ -184,7 +184,7 @@ def _finding(cause, delta_bic, explained_mm, **kw):
 def test_a_model_must_beat_the_model_it_contains():
     # the void extension contains the track-grid one: explaining a little more is not enough
     void = dict(parameters={"z_void_mm": 2.0}, se={"z_void_mm": 0.1})
-    ring = _finding("track_grid_resonance", -500.0, 0.50)
+    ring = _finding("track_grid_resonance", -500.0, 0.50, parameters={"frequency_hz": 28.0})
     assert verdict([ring, _finding("void_zone", -505.0, 0.51, beats={"track_grid_resonance": -5.0},
                                    **void)], 0.01) == "track_grid_resonance"
     assert verdict([ring, _finding("void_zone", -600.0, 0.51, beats={"track_grid_resonance": -100.0},
@@ -667,6 +667,30 @@ def test_hanging_sleepers_are_named_a_void_zone_with_their_gap():
     assert d.verdict == "void_zone"
     assert f.parameters["z_void_mm"] == pytest.approx(truth["z_void_mm"], rel=0.2)
     assert f.parameters["length_m"] == pytest.approx(truth["length_m"], rel=0.25)
+
+
+def test_a_ringing_pressed_on_the_track_grids_band_is_no_finding(monkeypatch):
+    # a ringing that stops on the band's 15 Hz wants to be slower: it is no
+    # track-grid frequency found, and the misfit it takes up stays unexplained
+    from trackid.diagnose import EXTENSIONS, is_candidate
+
+    # (least_squares stops a hair inside a bound it runs into: 15.0001 Hz)
+    for f_hz, named in ((15.0, "unexplained"), (15.0001, "unexplained"), (15.5, "track_grid_resonance")):
+        ring = _finding("track_grid_resonance", -300.0, 0.05, parameters={"frequency_hz": f_hz})
+        assert is_candidate(ring, 0.01) is (named != "unexplained")
+        assert verdict([ring], 0.01, base_rms_mm=0.05) == named
+    # five sleepers hang 2.4 mm over 3.4 m at 20.7 m/s (hanging seed 100):
+    # no static void line carries it (the void's depth is 1.6 +- 4.9 mm) and
+    # the track grid's ringing took the verdict on its 15 Hz bound (with the
+    # held-out bogies, which turn an acceleration away)
+    record, train, truth = hidden_cause_record("hanging_sleepers", seed=100)
+    d = diagnose(fit_record(record, train))
+    ring = d.finding("track_grid_resonance")
+    assert truth["sleepers_hanging"] == 5 and ring.parameters["frequency_hz"] == pytest.approx(15.0)
+    assert d.verdict == "unexplained" and any("stops on its bound" in n for n in ring.notes)
+    model = EXTENSIONS["track_grid_resonance"]
+    monkeypatch.setitem(EXTENSIONS, "track_grid_resonance", replace(model, inside=()))
+    assert verdict(d.findings, d.noise_mm, d.base.rms_mm) == "track_grid_resonance"
 
 
 def test_a_long_hanging_zone_rings_below_the_track_grids_band(monkeypatch):

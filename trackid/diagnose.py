@@ -134,6 +134,12 @@ STIFFENING_ZONE_M = 2.5
 #: discrete-support fit is that modulation (DESIGN.md section 4: the track
 #: grid's band is independent of v/a).
 SLEEPER_PASSING_TOLERANCE = 0.05
+#: An ``inside`` parameter (``Model.inside``) within this share of a bound
+#: (at least 1 in its unit, :func:`trackid.identify.on_bound`) is pressed on
+#: it: 0.015 Hz above the track grid's 15 Hz lies far within the frequency's
+#: standard error (at least the 0.8 Hz half-width of the longest decay, 0.2 s),
+#: and least_squares stopped 1e-4 Hz above it on hanging seed 124 at 15 um.
+PRESSED_RTOL = 1e-3
 #: A steady line before the train (:func:`steady_line`) this many standard
 #: errors strong is the sensor's, and a ringing must explain beyond it.
 STEADY_LINE_SE = 4.0
@@ -683,6 +689,10 @@ class Model:
         besides ``bounds``; the better fit is kept (``bounds``' on a tie).
         From the grid's starts the one fit within the wider region can end in
         a worse minimum than within the narrower.
+    inside : tuple of str
+        Extra parameters that must stop inside their ``bounds`` for a
+        finding: one pressed against a bound is no value of it found
+        (:func:`pressed_on_bounds`).
     """
 
     name: str
@@ -700,6 +710,7 @@ class Model:
     min_explained: float = MIN_EXPLAINED_TO_NOISE
     kinematic_start: Callable = None
     alternative_bounds: tuple = None
+    inside: tuple = ()
 
     @property
     def n_params(self):
@@ -1006,9 +1017,14 @@ EXTENSIONS = {
     "discrete_supports": Model("discrete_supports", ("spacing_m",), _spacing_start, ((0.45, 0.8),),
                                _discrete_design, coefficients=("cos", "sin"), load_dependent=True,
                                polish=3, min_explained=MIN_EXPLAINED_UNMATCHED),
+    # a ringing pressed against the band's 15 Hz is something slower (the
+    # vehicle, a hanging span): of the track-grid verdicts on the 1871 records
+    # logged in sessions 30-32, the 7 with it there were all wrong (4 hanging
+    # sleepers, 2 ballast, 1 void) and none of the 398 right ones had it there
     "track_grid_resonance": Model("track_grid_resonance", ("frequency_hz", "decay_s"),
                                   _resonance_start, ((15.0, 200.0), (0.003, 0.2)),
-                                  _resonance_design, coefficients=("cos_mm", "sin_mm")),
+                                  _resonance_design, coefficients=("cos_mm", "sin_mm"),
+                                  inside=("frequency_hz",)),
 }
 
 #: The sleepers' ripple at one amplitude for every wheel, whatever its load:
@@ -1608,9 +1624,10 @@ def drift_predicts_as_well(finding):
 
 
 def is_candidate(finding, noise_mm):
-    """The finding lowers the BIC by ``MIN_DELTA_BIC``, explains at least
-    its model's ``min_explained`` noise levels of RMS, its model's defining
-    parameter (``Model.defining``) is two standard errors from zero and, if
+    """The finding lowers the BIC by ``MIN_DELTA_BIC``, none of its model's
+    ``inside`` parameters stopped on a bound (:func:`pressed_on_bounds`), it
+    explains at least its model's ``min_explained`` noise levels of RMS, its
+    model's defining parameter (``Model.defining``) is two standard errors from zero and, if
     a deflection [mm], beyond the noise; a ringing's or the sleepers'
     modulation's explained RMS is counted beyond the steady line the record
     shows before the train
@@ -1619,9 +1636,17 @@ def is_candidate(finding, noise_mm):
     name = EXTENSIONS[finding.cause].defining
     floor = 0.0 if name is None else max(2 * finding.se[name], noise_mm if name.endswith("_mm") else 0.0)
     return (finding.delta_bic <= -MIN_DELTA_BIC
+            and not pressed_on_bounds(EXTENSIONS[finding.cause], finding.parameters)
             and beyond_steady_line_mm(finding) >= explained_threshold_mm(finding.cause, noise_mm)
             and (name is None or abs(finding.parameters[name]) > floor)
             and (finding.cause != "zero_line_step" or step_confirmed(finding)))
+
+
+def pressed_on_bounds(model, parameters):
+    """The parameters of ``model.inside`` that stopped on a bound of ``model.bounds``
+    (within ``PRESSED_RTOL``), by name; empty where none did."""
+    return tuple(p for p in model.inside
+                 if on_bound(parameters[p], *model.bounds[model.params.index(p)], rtol=PRESSED_RTOL))
 
 
 def at_sleeper_passing(ringing, discrete):
@@ -1979,6 +2004,10 @@ def _reported(ctx, model, ext):
             notes = ("the wheels never close the gap in the fitted model, or closing it explains no "
                      "more than leaving it open: the depth is not identified, only that it exceeds "
                      "the deepest static deflection at the sensor, z_void_lower_bound_mm",)
+    for p in pressed_on_bounds(model, out):
+        lo, hi = model.bounds[model.params.index(p)]
+        notes += (f"{p} stops on its bound ({lo:g} to {hi:g}): the fit wants a value outside "
+                  "the cause's range, so it names nothing",)
     if model.name == "zero_line_step":
         out["step_time_s"] = passage_time_s(ctx, out.pop("step_at"))
     out["L_m"], out["speed_m_s"] = ext.parameters["L_m"], ext.parameters["speed_m_s"]
