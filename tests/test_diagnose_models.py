@@ -196,16 +196,43 @@ def test_the_support_change_of_a_long_train_needs_only_the_axles_near_the_zone(k
     assert np.abs(near[0] - elastic_columns(rel, 0.75, EI)).max() > 1e-3 * np.abs(near[0]).max()
 
 
-def test_the_elastic_line_and_the_ringing_drop_only_what_lies_beyond_their_reach(monkeypatch):
+def test_the_elastic_and_the_damped_lines_drop_only_what_lies_beyond_their_reach(monkeypatch):
     import trackid.diagnose as diagnose
-    from trackid.diagnose import ringing_columns
     rel = whole_train_relative_m()
-    near = elastic_columns(rel, 0.75, EI), ringing_columns(-rel / 30.0, 28.0, 0.04)
-    assert np.count_nonzero(near[0]) < 0.2 * near[0].size        # most of the train is far
+    lines = lambda: (elastic_columns(rel, 0.75, EI), damped_columns(rel, 0.75, EI, 30.0, 0.4e6))
+    near = lines()
+    assert all(np.count_nonzero(c) < 0.2 * c.size for c in near)        # most of the train is far
     monkeypatch.setattr(diagnose, "REACH", np.inf)
-    every = elastic_columns(rel, 0.75, EI), ringing_columns(-rel / 30.0, 28.0, 0.04)
-    for ours, dense in zip(near, every):
+    for ours, dense in zip(near, lines()):
         assert np.abs(ours - dense).max() < 1e-13 * np.abs(dense).max()
+
+
+@pytest.mark.parametrize("frequency_hz, decay_s", [(28.0, 0.04), (6.0, 0.2), (200.0, 0.003)])
+def test_the_ringing_of_a_long_train_is_the_sum_over_every_axle(frequency_hz, decay_s):
+    # the recursion over the sorted passing times against the packets of all
+    # 56 axles at every sample, the axles out of order, samples at a passing
+    from trackid.diagnose import ringing_columns
+    passing = 6.5 * np.arange(56) / 30.0
+    order = np.random.default_rng(2).permutation(passing.size)
+    t = np.sort(np.r_[passing[:3], np.arange(-1.0, passing[-1] + 1.0, 1 / 1200.0)])
+    tau = t[:, None] - passing[None, :]
+    dense = np.exp(-np.abs(tau) / decay_s + 2j * np.pi * frequency_hz * tau).sum(axis=1)
+    ours = ringing_columns(t, passing[order], frequency_hz, decay_s)
+    assert np.abs(ours[:, 0] + 1j * ours[:, 1] - dense).max() < 1e-13 * np.abs(dense).max()
+
+
+@pytest.mark.parametrize("L_m", [0.3, 0.75, 1.5])
+def test_the_lines_at_the_zones_points_are_the_shape_function(L_m):
+    # axles on both sides of the points, within them, and one 1000 L off (as
+    # bilinear_support_columns places the axles it does not gather)
+    from trackid.diagnose import lines_at_points
+    from trackid.elastic import shape_function
+    points = np.linspace(-2.2, 2.3, 30)
+    axles = np.random.default_rng(1).uniform(-30.0, 30.0, (500, 8))
+    axles[:, -1] = points[-1] + 1e3 * L_m
+    axles[0, :3] = points[:3]
+    dense = shape_function(points[None, :, None] - axles[:, None, :], L_m)
+    assert np.abs(lines_at_points(points, axles, L_m) - dense).max() < 1e-14
 
 
 def test_the_support_is_solved_once_per_set_of_contact_states():

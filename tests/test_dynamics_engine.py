@@ -11,9 +11,9 @@ from trackid import elastic
 from trackid.params import TRACK_PARAMETERS
 from trackid.trains import Train, Vehicle
 from trackid.dynamics import (HertzContact, OneBeamTrack, Profile, acceleration_from_deflection,
-                              critical_speed, dipped_joint, hertz_coefficient, random_profile,
-                              simulate_passage, single_wheel_train, steady_state_deflection,
-                              us_psd, void_zone)
+                              critical_speed, decay_length, dipped_joint, hertz_coefficient,
+                              random_profile, simulate_passage, single_wheel_train,
+                              steady_state_deflection, us_psd, void_zone)
 from trackid.dynamics import beam
 from trackid.dynamics.integrate import static_deflection
 
@@ -144,6 +144,23 @@ def test_closed_form_reduces_to_the_elastic_line_and_peaks_at_the_critical_speed
                                     mass_per_length=M, modulus=K, damping=0.01 * ETA).max()
             for v in speeds]
     assert speeds[np.argmax(peak)] == pytest.approx(V_CR, rel=0.01)
+
+
+@pytest.mark.parametrize("speed, eta", [(1e-3, 1e3), (40.0, 0.4e6), (0.9 * V_CR, 0.05 * ETA)])
+def test_the_steady_state_dies_away_within_its_decay_length(speed, eta):
+    # L of Eq. (8) for a slow load; for any load, the envelope on either side
+    # falls at least as e^(-|xi| / decay_length)
+    beam = dict(speed=speed, ei=EI, mass_per_length=M, modulus=K, damping=eta)
+    ell = decay_length(**beam)
+    if speed < 1:
+        assert ell == pytest.approx(L, rel=1e-6)
+    x = np.linspace(6, 12, 601) * ell
+    peak = np.abs(steady_state_deflection(np.linspace(-ell, ell, 201), force=1e5, **beam)).max()
+    sides = [np.abs(steady_state_deflection(side * x, force=1e5, **beam)) for side in (-1, 1)]
+    for w in sides:
+        assert np.all(w <= 2 * peak * np.exp(-x / ell))
+    # the slower side does not die much faster: the length is not too long
+    assert max(w[-100:].max() for w in sides) > 1e-3 * peak * np.exp(-12)
 
 
 # --- convergence -----------------------------------------------------------------------

@@ -85,7 +85,7 @@ import numpy as np
 from scipy import optimize
 
 from . import elastic
-from .dynamics import steady_state_deflection
+from .dynamics import decay_length, steady_state_deflection
 from .params import TRACK_PARAMETERS
 from .identify import MAX_LOAD_TO_NOMINAL, on_bound
 from .passage import (MAX_ACCELERATION_M_S2, effective_fraction, lag1_correlation, noise_level,
@@ -428,11 +428,10 @@ def damped_columns(rel_m, L_m, ei, speed_m_s, damping, mass_per_length=MASS_PER_
     with the foundation modulus k = 4 EI / L^4 of the fitted L; at zero damping
     and speed it is the elastic line of Eq. (7)-(9).
     """
-    w = steady_state_deflection(rel_m.ravel(), force=1e3, speed=speed_m_s, ei=ei,
-                                mass_per_length=mass_per_length,
-                                modulus=float(elastic.foundation_modulus(ei, L_m)),
-                                damping=damping)
-    return w.reshape(rel_m.shape) * 1e3
+    beam = dict(speed=speed_m_s, ei=ei, mass_per_length=mass_per_length,
+                modulus=float(elastic.foundation_modulus(ei, L_m)), damping=damping)
+    return where_near(rel_m, REACH * decay_length(**beam),
+                      lambda xi: steady_state_deflection(xi, force=1e3, **beam)) * 1e3
 
 
 def boussinesq_columns(rel_m, distance_m):
@@ -505,8 +504,12 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
             rel_m[keep], L_m, ei, depth_m=depth_m, start_m=start_m, end_m=end_m, loads_kN=loads_kN,
             below=below, above=above, spacing_m=spacing_m, step_m=0.0, max_iterations=max_iterations,
             states=states)
-        at = lambda y: np.interp(travel, travel[keep], y)
-        return np.column_stack([at(c) for c in cols.T]), at(gap)
+        # linear interpolation, the weights shared by every column
+        j = np.clip(np.searchsorted(travel[keep], travel, side="right") - 1, 0, keep.size - 2)
+        w = ((travel - travel[keep][j]) / (travel[keep][j + 1] - travel[keep][j]))[:, None]
+        both = np.column_stack([cols, gap])
+        both = both[j] + w * (both[j + 1] - both[j])
+        return both[:, :-1], both[:, -1]
     length = end_m - start_m
     nv = max(3, int(np.ceil(length / spacing_m)))
     h = length / nv
@@ -525,7 +528,7 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
     # the others stand 1000 L off: their elastic line underflows to exactly 0
     x_near = np.where(gathered, np.take_along_axis(x_axle, idx, axis=1), end_m + 1e3 * L_m)
     loads_near = np.where(gathered, np.asarray(loads_kN, float)[idx], 0.0)
-    gva = green(xv[None, :, None] - x_near[:, None, :])               # (n, nv, m) m/N
+    gva = lines_at_points(xv, x_near, L_m) * float(elastic.peak_deflection(1.0, ei, L_m))  # (n, nv, m) m/N
     gvv = green(xv[:, None] - xv[None, :]) * k * h                    # (nv, nv)
     gsv = green(xv) * k * h                                            # (nv,)
     u0 = np.einsum("nvm,nm->nv", gva, loads_near * 1e3)                # (n, nv) m
@@ -560,6 +563,25 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
     cols[rows[0], idx[rows]] -= change[rows]
     gap = -np.einsum("v,nv,nv->n", gsv, beta, sol[..., -1]) + (above - below) * (over * depth_m) @ gsv
     return cols * 1e6, gap * 1e3
+
+
+def lines_at_points(points_m, axles_m, L_m):
+    """The shape function of Eq. (9) of each axle at each point, by its factors [-].
+
+    eta(p - x) for points p (nv,) and axles x (n, m): (n, nv, m). With
+    c = (-1 + i) / L, eta(d) = Re w + Im w for w = exp(c |d|), and on
+    either side of the axle w is a product, exp(c p) exp(-c x) or
+    exp(-c p) exp(c x): nv + n m exponentials instead of n nv m
+    evaluations of exp, cos and sin (3 times as fast, equal to 1e-15).
+    The axles' factors are taken at the points' range on the side where
+    they are not used, so that far axles neither overflow nor count.
+    """
+    c = complex(-1.0, 1.0) / L_m
+    lo, hi = points_m.min(), points_m.max()
+    right = np.exp(c * points_m)[None, :, None] * np.exp(-c * np.minimum(axles_m, hi))[:, None, :]
+    left = np.exp(-c * points_m)[None, :, None] * np.exp(c * np.maximum(axles_m, lo))[:, None, :]
+    w = np.where(points_m[None, :, None] >= axles_m[:, None, :], right, left)
+    return w.real + w.imag
 
 
 def void_columns(rel_m, L_m, ei, **kwargs):
@@ -610,19 +632,27 @@ def _support_apply(inverse, rhs):
     return out
 
 
-def ringing_columns(tau_s, frequency_hz, decay_s):
+def ringing_columns(t_s, passing_s, frequency_hz, decay_s):
     """The track grid ringing as each wheel passes: two columns of wave packets [-].
 
-    Sum over the axles of exp(-|tau| / T) (cos, sin)(2 pi f tau), tau the time
-    since the axle passed the sensor: an oscillation at the track grid's
-    frequency f, excited while a wheel rolls over the track near the sensor
-    and dying away within T on either side, with the same phase for every
-    wheel (they roll over the same rail).
+    Sum over the axles of exp(-|tau| / T) (cos, sin)(2 pi f tau), tau = t -
+    t_j the time since axle j passed the sensor: an oscillation at the track
+    grid's frequency f, excited while a wheel rolls over the track near the
+    sensor and dying away within T on either side, with the same phase for
+    every wheel (they roll over the same rail).
+
+    The sum is exact and costs O(n + n_axles): with the passing times sorted,
+    the packets of the axles passed by sample t are P_k exp(a (t - t_k)),
+    a = -1/T + 2 pi i f and t_k the latest passing, where P_k = 1 + P_(k-1)
+    exp(a (t_k - t_(k-1))); those still to come likewise backwards. A whole
+    train's 56 axles at every sample cost 30 times as much.
 
     Parameters
     ----------
-    tau_s : numpy.ndarray
-        Time since each axle passed, (n, n_axles) [s].
+    t_s : numpy.ndarray
+        Sample times, (n,) [s].
+    passing_s : numpy.ndarray
+        Times the axles pass the sensor, on the clock of ``t_s``, (n_axles,) [s].
     frequency_hz, decay_s : float
         f [Hz] and T [s].
 
@@ -630,9 +660,25 @@ def ringing_columns(tau_s, frequency_hz, decay_s):
     -------
     numpy.ndarray, shape (n, 2)
     """
-    packets = where_near(tau_s, REACH * decay_s, lambda tau: np.exp(
-        -np.abs(tau) / decay_s + 2j * np.pi * frequency_hz * tau)).sum(axis=1)
+    c = np.sort(np.asarray(passing_s, float))
+    past, ahead = complex(-1.0 / decay_s, 2 * np.pi * frequency_hz), complex(1.0 / decay_s,
+                                                                              2 * np.pi * frequency_hz)
+    behind, before = np.ones(c.size, complex), np.ones(c.size, complex)
+    for k in range(1, c.size):
+        behind[k] += behind[k - 1] * np.exp(past * (c[k] - c[k - 1]))
+        before[-1 - k] += before[-k] * np.exp(ahead * (c[-1 - k] - c[-k]))
+    k = np.searchsorted(c, t_s, side="right")          # axles passed by each sample
+    packets = np.zeros(t_s.shape, complex)
+    passed, coming = k > 0, k < c.size
+    packets[passed] = behind[k[passed] - 1] * np.exp(past * (t_s[passed] - c[k[passed] - 1]))
+    packets[coming] += before[k[coming]] * np.exp(ahead * (t_s[coming] - c[k[coming]]))
     return np.column_stack([packets.real, packets.imag])
+
+
+def _ringing(ctx, th):
+    """:func:`ringing_columns` at the samples of ``ctx`` for the passage and ringing of ``th``."""
+    return ringing_columns(ctx.t_s - ctx.t_ref_s - th["shift_s"], ctx.offsets_m / th["speed_m_s"],
+                           th["frequency_hz"], th["decay_s"])
 
 
 # --------------------------------------------------------------------------- models
@@ -822,12 +868,10 @@ def void_support(ctx, th, loads):
 
 
 def _void_design(ctx, th, loads):
-    rel = ctx.relative_m(th["shift_s"], th["speed_m_s"])
     cols, gap = void_support(ctx, th, loads)
     # a rail that spans the void and closes it rings at the span's frequency
     # (seeds/000 Fig. 6-7): the same wave packets as a ringing track grid
-    ringing = ringing_columns(-rel / th["speed_m_s"], th["frequency_hz"], th["decay_s"])
-    return cols, np.hstack([_offset(ctx), ringing]), gap
+    return cols, np.hstack([_offset(ctx), _ringing(ctx, th)]), gap
 
 
 def _void_centre(th):
@@ -857,18 +901,18 @@ def _discrete_design(ctx, th, loads, *, per_wheel=True):
     # that each spacing of the start grid is judged with its best modulation.
     # per_wheel=False gives every wheel the mean load's ripple (UNIFORM_RIPPLE)
     rel = ctx.relative_m(th["shift_s"], th["speed_m_s"])
-    phase = 2 * np.pi * rel / th["spacing_m"]
     basin = elastic_columns(rel, th["L_m"], ctx.ei)
     weight = loads if per_wheel else np.full_like(loads, np.mean(loads[ctx.active]))
     loaded = basin * np.where(ctx.active, weight, 0.0)[None, :]
-    ripple = np.column_stack([(loaded * np.cos(phase)).sum(axis=1), (loaded * np.sin(phase)).sum(axis=1)])
-    return basin, np.hstack([_offset(ctx), ripple]), None
+    # the phase only where the basin is not zero
+    turn = where_near(rel, REACH * th["L_m"], lambda x: np.exp(2j * np.pi * x / th["spacing_m"]))
+    ripple = (loaded * turn).sum(axis=1)
+    return basin, np.hstack([_offset(ctx), np.column_stack([ripple.real, ripple.imag])]), None
 
 
 def _resonance_design(ctx, th, loads):
     rel = ctx.relative_m(th["shift_s"], th["speed_m_s"])
-    ringing = ringing_columns(-rel / th["speed_m_s"], th["frequency_hz"], th["decay_s"])
-    return elastic_columns(rel, th["L_m"], ctx.ei), np.hstack([_offset(ctx), ringing]), None
+    return elastic_columns(rel, th["L_m"], ctx.ei), np.hstack([_offset(ctx), _ringing(ctx, th)]), None
 
 
 def _uniform_grid(ctx):
@@ -1076,10 +1120,17 @@ class ExtensionFit:
 
 
 def _linear(A, b):
+    """Least squares A x = b by the normal equations; a column of zeros (an
+    axle without samples of its own, as in a fit on some bogies) gets 0, as
+    the minimum-norm solution gives it, without an SVD of A."""
+    gram = A.T @ A
+    used = np.diag(gram) > 0
+    x = np.zeros(A.shape[1])
     try:
-        return np.linalg.solve(A.T @ A, A.T @ b)
+        x[used] = np.linalg.solve(gram[np.ix_(used, used)], (A.T @ b)[used])
     except np.linalg.LinAlgError:
         return np.linalg.lstsq(A, b, rcond=None)[0]
+    return x
 
 
 def _bounded_loads(A, E, b, upper):

@@ -71,7 +71,7 @@ masses, one :class:`Motion` and a contact law (None = rigid, or
 """
 from .foundation import BilinearFoundation, VoidZone, bilinear_reaction, void_zone
 from .irregularity import Profile, dipped_joint, random_profile, us_psd
-from .moving_load import critical_speed, steady_state_deflection
+from .moving_load import critical_speed, decay_length, steady_state_deflection
 from .sensors import acceleration_from_deflection
 from .simulate import PassageResult, simulate_passage, single_wheel_train
 from .track import DiscreteTrack, OneBeamTrack
@@ -80,7 +80,7 @@ from .vehicle import HertzContact, Motion, Wheels, hertz_coefficient, wheels_fro
 __all__ = [
     "BilinearFoundation", "DiscreteTrack", "HertzContact", "Motion", "OneBeamTrack",
     "PassageResult", "Profile", "VoidZone", "Wheels", "acceleration_from_deflection",
-    "bilinear_reaction", "critical_speed", "dipped_joint", "hertz_coefficient", "random_profile",
+    "bilinear_reaction", "critical_speed", "decay_length", "dipped_joint", "hertz_coefficient", "random_profile",
     "simulate_passage", "single_wheel_train", "steady_state_deflection", "us_psd",
     "void_zone", "wheels_from_train",
 ]

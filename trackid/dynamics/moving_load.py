@@ -28,6 +28,25 @@ def critical_speed(ei, modulus, mass_per_length):
     return (4.0 * modulus * ei / mass_per_length**2) ** 0.25
 
 
+def _roots(speed, ei, mass_per_length, modulus, damping):
+    """The four roots kappa of D(kappa) [1/m]; none may lie on the real axis."""
+    roots = np.roots([ei, 0.0, -mass_per_length * speed**2, -1j * damping * speed, modulus])
+    if np.any(np.abs(roots.imag) < 1e-12 * np.abs(roots)):
+        raise ValueError("a root of D lies on the real axis: undamped at or above critical speed")
+    return roots
+
+
+def decay_length(*, speed, ei, mass_per_length, modulus, damping):
+    """Distance over which the steady state's envelope falls by e on its slower side [m].
+
+    Ahead of and behind the load W(xi) is a sum of exp(i kappa xi) over the
+    roots of D in one half-plane each: the root nearest the real axis sets
+    the slowest decay, 1 / min |Im kappa| (L of Eq. (8) at v = 0). Arguments
+    as for :func:`steady_state_deflection`.
+    """
+    return float(1.0 / np.min(np.abs(_roots(speed, ei, mass_per_length, modulus, damping).imag)))
+
+
 def steady_state_deflection(xi, *, force, speed, ei, mass_per_length, modulus, damping):
     """Deflection under a constant moving load in the moving frame [m], positive downward.
 
@@ -54,9 +73,7 @@ def steady_state_deflection(xi, *, force, speed, ei, mass_per_length, modulus, d
         W(xi) [m].
     """
     xi = np.asarray(xi, float)
-    roots = np.roots([ei, 0.0, -mass_per_length * speed**2, -1j * damping * speed, modulus])
-    if np.any(np.abs(roots.imag) < 1e-12 * np.abs(roots)):
-        raise ValueError("a root of D lies on the real axis: undamped at or above critical speed")
+    roots = _roots(speed, ei, mass_per_length, modulus, damping)
     d_prime = 4 * ei * roots**3 - 2 * mass_per_length * speed**2 * roots - 1j * damping * speed
     up = roots.imag > 0
     # xi > 0: close the contour in the upper half-plane; xi < 0: in the lower one
