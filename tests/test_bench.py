@@ -31,3 +31,11 @@ def test_the_void_support_benchmark_keeps_the_findings(capsys):
     out = capsys.readouterr().out
     assert "active sets started cold (baseline)" in out and "no void support kept" in out
     assert out.split("same findings")[1].split()[0] == "True"
+
+
+def test_the_designs_benchmark_compares_each_piece_with_its_dense_form(capsys):
+    bench.bench_designs(repeat=1)
+    out = capsys.readouterr().out
+    assert "48 axles at 30 m/s" in out
+    diffs = [float(line.split("largest difference")[1].split()[0]) for line in out.splitlines()[1:]]
+    assert len(diffs) == 4 and max(diffs) < 1e-12

@@ -222,17 +222,23 @@ def test_the_ringing_of_a_long_train_is_the_sum_over_every_axle(frequency_hz, de
 
 
 @pytest.mark.parametrize("L_m", [0.3, 0.75, 1.5])
-def test_the_lines_at_the_zones_points_are_the_shape_function(L_m):
-    # axles on both sides of the points, within them, and one 1000 L off (as
-    # bilinear_support_columns places the axles it does not gather)
-    from trackid.diagnose import lines_at_points
+def test_the_lines_summed_at_the_zones_points_and_axles_are_those_of_the_shape_function(L_m):
+    # axles on both sides of the points, among them, on one, and one 1000 L
+    # off (as bilinear_support_columns places the axles it does not gather)
+    from trackid.diagnose import line_sums_at_axles, line_sums_at_points
     from trackid.elastic import shape_function
+    rng = np.random.default_rng(1)
     points = np.linspace(-2.2, 2.3, 30)
-    axles = np.random.default_rng(1).uniform(-30.0, 30.0, (500, 8))
+    axles = rng.uniform(-30.0, 30.0, (500, 8))
+    axles[:, 3] = rng.uniform(-2.2, 2.3, 500)
     axles[:, -1] = points[-1] + 1e3 * L_m
     axles[0, :3] = points[:3]
-    dense = shape_function(points[None, :, None] - axles[:, None, :], L_m)
-    assert np.abs(lines_at_points(points, axles, L_m) - dense).max() < 1e-14
+    loads, rows = rng.uniform(60.0, 110.0, axles.shape), rng.normal(size=(500, 30))
+    loads[:, -1] = 0.0
+    eta = shape_function(points[None, :, None] - axles[:, None, :], L_m)      # (n, nv, m)
+    at_points, at_axles = np.einsum("nvm,nm->nv", eta, loads), np.einsum("nv,nvm->nm", rows, eta)
+    assert np.abs(line_sums_at_points(points, axles, loads, L_m) - at_points).max() < 1e-14 * at_points.max()
+    assert np.abs(line_sums_at_axles(points, axles, rows, L_m) - at_axles).max() < 1e-14 * np.abs(at_axles).max()
 
 
 def test_the_support_is_solved_once_per_set_of_contact_states():

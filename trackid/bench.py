@@ -1,4 +1,4 @@
-"""Benchmarks: ``python -m trackid.bench fit|simulate|survey|void|diagnose|void_support``.
+"""Benchmarks: ``python -m trackid.bench fit|simulate|survey|void|diagnose|void_support|designs``.
 
 Figures are wall times on this machine, and ratios against a baseline run in the
 same process, because shared machines are noisy. Nothing here is a test.
@@ -243,8 +243,58 @@ def bench_void_support(repeat=1, cause="hanging_sleepers", seed=517):
     print_rows(rows)
 
 
+def bench_designs(repeat=5, speed_m_s=30.0, rate_hz=2400.0):
+    """The pieces of the diagnosis' designs on a whole train (Re 460 + 11 EW IV,
+    48 axles, 2400 Hz), each against the dense evaluation it replaces: the
+    ringing summed by its recursion against the packets of every axle within
+    its reach at every sample (as until session 33); the void zone's Green's function by its factors against the shape
+    function at every (sample, point, axle); Fryba's damped line within its
+    reach against every sample; the normal equations without an axle's zero
+    column against the SVD of the design."""
+    from unittest import mock
+
+    from . import diagnose as diag
+    from .elastic import shape_function
+
+    offsets = twelve_vehicle_train().axle_positions_m
+    t = np.arange(-1.0, (offsets.max() + 20.0) / speed_m_s, 1.0 / rate_hz)
+    rel = offsets[None, :] - speed_m_s * t[:, None]
+    passing = offsets / speed_m_s
+    tau = t[:, None] - passing[None, :]
+    ringing = lambda: diag.ringing_columns(t, passing, 28.0, 0.1)
+    every_packet = lambda: diag.where_near(tau, diag.REACH * 0.1, lambda x: np.exp(
+        -np.abs(x) / 0.1 + 2j * np.pi * 28.0 * x)).sum(axis=1)
+    points = np.linspace(-1.5, 1.5, 20)
+    axles = -rel[::20, :8]
+    lines = lambda: diag.lines_at_points(points, axles, 0.75)
+    every_line = lambda: shape_function(points[None, :, None] - axles[:, None, :], 0.75)
+    damped = lambda: diag.damped_columns(rel, 0.75, 6.4e6, speed_m_s, 0.4e6)
+
+    def every_damped():
+        with mock.patch.object(diag, "REACH", np.inf):
+            return diag.damped_columns(rel, 0.75, 6.4e6, speed_m_s, 0.4e6)
+
+    A = diag.elastic_columns(rel, 0.75, 6.4e6)
+    A[:, :4] = 0.0                          # axles without samples of their own
+    b = A @ np.full(A.shape[1], 80.0)
+    cases = [("ringing (recursion / packets within reach)", ringing, every_packet),
+             ("void Green's function (factors / shape function)", lines, every_line),
+             ("damped line (within reach / every sample)", damped, every_damped),
+             ("loads (normal equations / SVD)", lambda: diag._linear(A, b),
+              lambda: np.linalg.lstsq(A, b, rcond=None)[0])]
+    rows = [("record", f"{offsets.size} axles at {speed_m_s:g} m/s, {t.size} samples at {rate_hz:g} Hz")]
+    for label, ours, baseline in cases:
+        (t_ours, x), (t_base, y) = best_of(ours, repeat), best_of(baseline, repeat)
+        x = x[:, 0] + 1j * x[:, 1] if x.ndim == 2 and x.shape[1] == 2 and np.iscomplexobj(y) else x
+        diff = np.abs(x - y).max() / np.abs(y).max()
+        rows.append((label, f"{1e3 * t_ours:.2f} ms / {1e3 * t_base:.2f} ms, ratio {t_base / t_ours:.1f}, "
+                            f"largest difference {diff:.1e} of the largest value"))
+    print_rows(rows)
+
+
 STAGES = {"fit": bench_fit, "simulate": bench_simulate, "survey": bench_survey,
-          "void": bench_void, "diagnose": bench_diagnose, "void_support": bench_void_support}
+          "void": bench_void, "diagnose": bench_diagnose, "void_support": bench_void_support,
+          "designs": bench_designs}
 
 
 def main(argv=None):

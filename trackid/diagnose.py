@@ -528,18 +528,20 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
     # the others stand 1000 L off: their elastic line underflows to exactly 0
     x_near = np.where(gathered, np.take_along_axis(x_axle, idx, axis=1), end_m + 1e3 * L_m)
     loads_near = np.where(gathered, np.asarray(loads_kN, float)[idx], 0.0)
-    gva = lines_at_points(xv, x_near, L_m) * float(elastic.peak_deflection(1.0, ei, L_m))  # (n, nv, m) m/N
+    peak = float(elastic.peak_deflection(1.0, ei, L_m))               # m/N
     gvv = green(xv[:, None] - xv[None, :]) * k * h                    # (nv, nv)
     gsv = green(xv) * k * h                                            # (nv,)
-    u0 = np.einsum("nvm,nm->nv", gva, loads_near * 1e3)                # (n, nv) m
-    bend = lambda over: (above - below) * (gvv @ (over * depth_m).T).T[..., None]
+    u0 = line_sums_at_points(xv, x_near, loads_near * 1e3, L_m) * peak  # (n, nv) m
+    # the support law's bend at the depth, per set of states (inverse[1] says which)
+    bend = lambda over, inverse: ((above - below) * depth_m
+                                  * (over[_firsts(inverse[1])] @ gvv.T)[inverse[1]])[..., None]
 
     def settle(over):
         # the active set from ``over``: the states it settles at and their
         # inverse, or the states of its last pass and None
         for _ in range(max_iterations):
             inverse = _support_inverse(gvv, over, below, above)
-            new = _support_apply(inverse, u0[..., None] + bend(over))[..., 0] > depth_m
+            new = _support_apply(inverse, u0[..., None] + bend(over, inverse))[..., 0] > depth_m
             if np.array_equal(new, over):
                 return over, inverse
             over = new
@@ -554,34 +556,70 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
         inverse = _support_inverse(gvv, over, below, above)
     if states is not None:
         states[over.shape] = over
-    sol = _support_apply(inverse, np.concatenate([gva, bend(over)], axis=2))
     beta = np.where(over, above, below)
-    # sensor: u_s = u_0,s - gsv (beta u_v - D (above - below) depth)
-    change = np.einsum("v,nv,nvm->nm", gsv, beta, sol[..., :-1])
+    # sensor: u_s = u_0,s - gsv (beta u_v - D (above - below) depth), with
+    # u_v = (I + G beta)^-1 rhs: the sensor's row y = (gsv beta) (I + G beta)^-1
+    # once per set of states, then a dot product per axle (not a solve)
+    inverses, which = inverse
+    y = np.einsum("uv,uvw->uw", gsv * beta[_firsts(which)], inverses)[which]    # (n, nv)
+    change = line_sums_at_axles(xv, x_near, y, L_m) * peak              # (n, m) m/N
     cols = elastic_columns(rel_m, L_m, ei) * 1e-6                      # m/N
     rows = np.nonzero(gathered)
     cols[rows[0], idx[rows]] -= change[rows]
-    gap = -np.einsum("v,nv,nv->n", gsv, beta, sol[..., -1]) + (above - below) * (over * depth_m) @ gsv
+    gap = -np.einsum("nv,nv->n", y, bend(over, inverse)[..., 0]) + (above - below) * (over * depth_m) @ gsv
     return cols * 1e6, gap * 1e3
 
 
-def lines_at_points(points_m, axles_m, L_m):
-    """The shape function of Eq. (9) of each axle at each point, by its factors [-].
+#: c of the elastic line's complex form: eta(d) = Re w + Im w, w = exp(C_LINE |d| / L) (Eq. 9).
+C_LINE = complex(-1.0, 1.0)
 
-    eta(p - x) for points p (nv,) and axles x (n, m): (n, nv, m). With
-    c = (-1 + i) / L, eta(d) = Re w + Im w for w = exp(c |d|), and on
-    either side of the axle w is a product, exp(c p) exp(-c x) or
-    exp(-c p) exp(c x): nv + n m exponentials instead of n nv m
-    evaluations of exp, cos and sin (3 times as fast, equal to 1e-15).
-    The axles' factors are taken at the points' range on the side where
-    they are not used, so that far axles neither overflow nor count.
+
+def line_sums_at_points(points_m, axles_m, weights, L_m):
+    """Sum over the axles of weight times the shape function of Eq. (9) at each point [-].
+
+    sum_m weights[n, m] eta(p_v - x[n, m]): (n, nv), for points p (nv,)
+    ascending and axles x (n, m). On either side of an axle eta is the real
+    plus imaginary part of a product, exp(c p) exp(-c x) or exp(-c p)
+    exp(c x) (c = (-1 + i) / L), so the axles are summed into bins between
+    the points and the bins cumulated: O(n (nv + m)) instead of n nv m
+    evaluations of exp, cos and sin. The exponentials are taken on the side
+    where they are used only (clipped to the points' range), so that far
+    axles neither overflow nor count.
     """
-    c = complex(-1.0, 1.0) / L_m
-    lo, hi = points_m.min(), points_m.max()
-    right = np.exp(c * points_m)[None, :, None] * np.exp(-c * np.minimum(axles_m, hi))[:, None, :]
-    left = np.exp(-c * points_m)[None, :, None] * np.exp(c * np.maximum(axles_m, lo))[:, None, :]
-    w = np.where(points_m[None, :, None] >= axles_m[:, None, :], right, left)
-    return w.real + w.imag
+    c = C_LINE / L_m
+    n, nv = axles_m.shape[0], points_m.size
+    j = np.searchsorted(points_m, axles_m, side="left")      # points below each axle
+    # axles at or below p_v (j <= v) bring exp(-c x), those above exp(c x)
+    low, high = (np.zeros((n, nv + 1), complex) for _ in range(2))
+    lw = weights * np.exp(-c * np.minimum(axles_m, points_m[-1]))
+    hw = weights * np.exp(c * np.maximum(axles_m, points_m[0]))
+    rows = np.arange(n)
+    for col in range(axles_m.shape[1]):        # one axle per row at a time: no repeated bins
+        low[rows, j[:, col]] += lw[:, col]
+        high[rows, j[:, col]] += hw[:, col]
+    below = np.cumsum(low, axis=1)[:, :nv]
+    above = np.cumsum(high[:, :0:-1], axis=1)[:, ::-1]            # bins v + 1 onward
+    out = np.exp(c * points_m) * below + np.exp(-c * points_m) * above
+    return out.real + out.imag
+
+
+def line_sums_at_axles(points_m, axles_m, weights, L_m):
+    """Sum over the points of weight times the shape function of Eq. (9) at each axle [-].
+
+    sum_v weights[n, v] eta(p_v - x[n, m]): (n, m), for points p (nv,)
+    ascending and axles x (n, m), by the same factors as
+    :func:`line_sums_at_points`, cumulated over the points.
+    """
+    c = C_LINE / L_m
+    n, nv = weights.shape
+    k = np.searchsorted(points_m, axles_m, side="right")     # points at or below each axle
+    below = np.zeros((n, nv + 1), complex)
+    np.cumsum(weights * np.exp(-c * points_m), axis=1, out=below[:, 1:])
+    above = np.zeros((n, nv + 1), complex)
+    above[:, :nv] = np.cumsum((weights * np.exp(c * points_m))[:, ::-1], axis=1)[:, ::-1]
+    out = (np.exp(c * np.maximum(axles_m, points_m[0])) * np.take_along_axis(below, k, axis=1)
+           + np.exp(-c * np.minimum(axles_m, points_m[-1])) * np.take_along_axis(above, k, axis=1))
+    return out.real + out.imag
 
 
 def void_columns(rel_m, L_m, ei, **kwargs):
@@ -617,6 +655,11 @@ def _support_inverse(gvv, over, below, above):
                                 return_index=True, return_inverse=True)
     beta = np.where(over[first], above, below)                         # (u, nv)
     return np.linalg.inv(np.eye(gvv.shape[0])[None] + gvv[None] * beta[:, None, :]), which
+
+
+def _firsts(which):
+    """The first sample of each set of contact states, from :func:`_support_inverse`'s index."""
+    return np.unique(which, return_index=True)[1]
 
 
 def _support_apply(inverse, rhs):
