@@ -247,8 +247,9 @@ def bench_designs(repeat=5, speed_m_s=30.0, rate_hz=2400.0):
     """The pieces of the diagnosis' designs on a whole train (Re 460 + 11 EW IV,
     48 axles, 2400 Hz), each against the dense evaluation it replaces: the
     ringing summed by its recursion against the packets of every axle within
-    its reach at every sample (as until session 33); the void zone's Green's function by its factors against the shape
-    function at every (sample, point, axle); Fryba's damped line within its
+    its reach at every sample (as until session 33); the loads' deflection at
+    a void zone's points summed through its factors against the shape
+    function at every (sample, point, axle), summed; Fryba's damped line within its
     reach against every sample; the normal equations without an axle's zero
     column against the SVD of the design."""
     from unittest import mock
@@ -266,8 +267,10 @@ def bench_designs(repeat=5, speed_m_s=30.0, rate_hz=2400.0):
         -np.abs(x) / 0.1 + 2j * np.pi * 28.0 * x)).sum(axis=1)
     points = np.linspace(-1.5, 1.5, 20)
     axles = -rel[::20, :8]
-    lines = lambda: diag.lines_at_points(points, axles, 0.75)
-    every_line = lambda: shape_function(points[None, :, None] - axles[:, None, :], 0.75)
+    loads = np.full(axles.shape, 80.0)
+    lines = lambda: diag.line_sums_at_points(points, axles, loads, 0.75)
+    every_line = lambda: np.einsum("nvm,nm->nv", shape_function(points[None, :, None] - axles[:, None, :],
+                                                                0.75), loads)
     damped = lambda: diag.damped_columns(rel, 0.75, 6.4e6, speed_m_s, 0.4e6)
 
     def every_damped():
@@ -278,7 +281,7 @@ def bench_designs(repeat=5, speed_m_s=30.0, rate_hz=2400.0):
     A[:, :4] = 0.0                          # axles without samples of their own
     b = A @ np.full(A.shape[1], 80.0)
     cases = [("ringing (recursion / packets within reach)", ringing, every_packet),
-             ("void Green's function (factors / shape function)", lines, every_line),
+             ("void zone's lines (sums / shape function)", lines, every_line),
              ("damped line (within reach / every sample)", damped, every_damped),
              ("loads (normal equations / SVD)", lambda: diag._linear(A, b),
               lambda: np.linalg.lstsq(A, b, rcond=None)[0])]
