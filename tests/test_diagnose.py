@@ -693,30 +693,6 @@ def test_a_ringing_pressed_on_the_track_grids_band_is_no_finding(monkeypatch):
     assert verdict(d.findings, d.noise_mm, d.base.rms_mm) == "track_grid_resonance"
 
 
-def test_a_ripple_whose_spacing_stops_on_the_sleepers_range_does_not_beat_a_ringing():
-    # a track grid ringing at 45 Hz at 36 m/s: the sleepers' modulation that
-    # explains a hair more with its spacing on the 0.8 m bound found no
-    # sleeper spacing, and the ringing is named; inside the range it is the
-    # sleepers' (the ringing is not at their passing frequency, v/a = 51 Hz)
-    ring = _finding("track_grid_resonance", -960.0, 0.0366, parameters={"frequency_hz": 45.0})
-    for a_m, named in ((0.8, "track_grid_resonance"), (0.7999999999, "track_grid_resonance"),
-                       (0.7, "discrete_supports")):
-        sleepers = _finding("discrete_supports", -1070.0, 0.0374,
-                            parameters={"spacing_m": a_m, "speed_m_s": 36.0})
-        assert verdict([ring, sleepers], 0.005) == named
-        # alone, the modulation is named whatever its spacing
-        assert verdict([sleepers], 0.005) == "discrete_supports"
-    # track grid seed 216 (45.3 Hz at 38.5 m/s, 5 um), named discrete_supports
-    # until session 33
-    record, train, truth = hidden_cause_record("track_grid_resonance", seed=216)
-    d = diagnose(fit_record(record, train))
-    assert d.finding("discrete_supports").parameters["spacing_m"] == pytest.approx(0.8)
-    assert d.finding("discrete_supports").explained_mm > d.finding("track_grid_resonance").explained_mm
-    assert d.verdict == "track_grid_resonance"
-    assert d.finding("track_grid_resonance").parameters["frequency_hz"] == pytest.approx(
-        truth["frequency_hz"], rel=0.05)
-
-
 def test_a_long_hanging_zone_rings_below_the_track_grids_band(monkeypatch):
     # five sleepers hang 2.2 mm over 3 m at 15 m/s (seed 517 of the hidden
     # hanging-sleeper records): the rail bridging them carries each wheel's

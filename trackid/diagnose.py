@@ -1743,18 +1743,14 @@ def pressed_on_bounds(model, parameters):
                  if on_bound(parameters[p], *model.bounds[model.params.index(p)], rtol=PRESSED_RTOL))
 
 
-def spacing_found(discrete):
-    """The discrete-support finding's spacing stopped inside its range: one on
-    a bound is no sleeper spacing found."""
-    return not on_bound(discrete.parameters["spacing_m"], *EXTENSIONS["discrete_supports"].bounds[0])
-
-
 def at_sleeper_passing(ringing, discrete):
     """The ringing's frequency is the sleeper-passing frequency v/a of the
     discrete-support finding (within ``SLEEPER_PASSING_TOLERANCE``), at a
-    spacing found (:func:`spacing_found`)."""
-    passing_hz = discrete.parameters["speed_m_s"] / discrete.parameters["spacing_m"]
-    return (spacing_found(discrete)
+    spacing inside its range (one on a bound is no sleeper spacing found)."""
+    a = discrete.parameters["spacing_m"]
+    lo, hi = EXTENSIONS["discrete_supports"].bounds[0]
+    passing_hz = discrete.parameters["speed_m_s"] / a
+    return (not on_bound(a, lo, hi)
             and abs(ringing.parameters["frequency_hz"] / passing_hz - 1.0) <= SLEEPER_PASSING_TOLERANCE)
 
 
@@ -1811,9 +1807,7 @@ def verdict(findings, noise_mm, base_rms_mm=float("nan")):
     whether it clearly follows the loads or the scaling is undecided. A
     modulation that beats the ringing does not overrule a scaling that names
     the ringing: a lightly damped ringing that the rail's profile keeps
-    driving is nearly a steady ripple. Where both qualify and the sleepers'
-    spacing stopped on a bound of its range (no spacing found), the ringing
-    is named. A step of the zero line is the
+    driving is nearly a steady ripple. A step of the zero line is the
     sensor's: the other findings are measured against the record less it
     (:func:`corrected_for_step`), and it is the verdict only where none of
     them qualifies.
@@ -1836,19 +1830,13 @@ def verdict(findings, noise_mm, base_rms_mm=float("nan")):
     # clearly better or the signal clearly does not scale with the loads, else
     # the sleepers' (a load-scaled ripple or an undecided one alike)
     discrete, ringing = ok.get("discrete_supports"), ok.get("track_grid_resonance")
-    if name in ("discrete_supports", "track_grid_resonance") and None not in (discrete, ringing):
-        if at_sleeper_passing(ringing, discrete):
-            # packets that fit clearly better than a ripple locked to the sleepers
-            # are not that ripple, however their amplitudes scale
-            ringing_named = (beats_clearly(ringing, discrete, noise_mm)
-                             or discrete.load_scaling_delta_bic >= MIN_DELTA_BIC)
-            name = "track_grid_resonance" if ringing_named else "discrete_supports"
-        elif not spacing_found(discrete):
-            # a ripple whose period wants to leave the sleepers' range is not
-            # theirs: of the 2403 records logged in sessions 30-32, the 3
-            # named discrete_supports so beside a qualifying ringing hid a
-            # track grid (seeds 216, 448 at 5 um) or ballast (439)
-            name = "track_grid_resonance"
+    if name in ("discrete_supports", "track_grid_resonance") and None not in (discrete, ringing) \
+            and at_sleeper_passing(ringing, discrete):
+        # packets that fit clearly better than a ripple locked to the sleepers
+        # are not that ripple, however their amplitudes scale
+        ringing_named = (beats_clearly(ringing, discrete, noise_mm)
+                         or discrete.load_scaling_delta_bic >= MIN_DELTA_BIC)
+        name = "track_grid_resonance" if ringing_named else "discrete_supports"
     return name
 
 
