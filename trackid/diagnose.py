@@ -687,8 +687,9 @@ def ringing_columns(t_s, passing_s, frequency_hz, decay_s):
     The sum is exact and costs O(n + n_axles): with the passing times sorted,
     the packets of the axles passed by sample t are P_k exp(a (t - t_k)),
     a = -1/T + 2 pi i f and t_k the latest passing, where P_k = 1 + P_(k-1)
-    exp(a (t_k - t_(k-1))); those still to come likewise backwards. A whole
-    train's 56 axles at every sample cost 30 times as much.
+    exp(a (t_k - t_(k-1))); those still to come likewise backwards. On a
+    whole train (48 axles, 28 516 samples) that is 12 times as fast as the
+    packets summed within 32 T of each axle (``python -m trackid.bench designs``).
 
     Parameters
     ----------

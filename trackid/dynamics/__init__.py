@@ -80,7 +80,7 @@ from .vehicle import HertzContact, Motion, Wheels, hertz_coefficient, wheels_fro
 __all__ = [
     "BilinearFoundation", "DiscreteTrack", "HertzContact", "Motion", "OneBeamTrack",
     "PassageResult", "Profile", "VoidZone", "Wheels", "acceleration_from_deflection",
-    "bilinear_reaction", "critical_speed", "decay_length", "dipped_joint", "hertz_coefficient", "random_profile",
-    "simulate_passage", "single_wheel_train", "steady_state_deflection", "us_psd",
+    "bilinear_reaction", "critical_speed", "decay_length", "dipped_joint", "hertz_coefficient",
+    "random_profile", "simulate_passage", "single_wheel_train", "steady_state_deflection", "us_psd",
     "void_zone", "wheels_from_train",
 ]
