@@ -714,20 +714,27 @@ def test_a_long_hanging_zone_rings_below_the_track_grids_band(monkeypatch):
     assert diagnose(fit, holdout=False).verdict == "foundation_damping"
 
 
-def test_the_voids_ringing_within_the_track_grids_band_is_kept_where_it_fits_better():
-    # a 0.78 mm void over 3.1 m at 40.5 m/s (void seed 536): from the grid's
-    # starts the fit with the ringing free down to 6 Hz ends on that bound,
-    # 0.151 mm RMS, and loses the verdict to its nested ringing; within the
-    # track grid's band (15 Hz and more) it leaves 0.135 mm and is named
+def test_the_voids_ringing_is_fitted_within_and_below_the_track_grids_band_and_the_better_kept():
+    # a 0.78 mm void over 3.1 m at 40.5 m/s (void seed 536) has several
+    # minima: until session 33 the fit with the ringing free down to 6 Hz
+    # ended on that bound from the grid's starts (0.151 mm RMS) and lost the
+    # verdict to its nested ringing, while within the track grid's band (15 Hz
+    # and more) it left 0.135 mm; the designs' rounding since moves both
+    # minima. Both regions are fitted from the grid and the better is kept
     from trackid.diagnose import EXTENSIONS, fit_model
 
     record, train, truth = hidden_cause_record("void_zone", seed=536)
     d = diagnose(fit_record(record, train), holdout=False)
-    model, kept = EXTENSIONS["void_zone"], d.fits["void_zone"]
-    assert d.verdict == "void_zone" and kept.bounds == model.bounds
-    wide = fit_model(replace(model, bounds=model.alternative_bounds, alternative_bounds=None),
-                     d.context, base_theta=d.base.theta[:3], fits=d.fits)
-    assert wide.rms_mm > 1.05 * kept.rms_mm
+    model = EXTENSIONS["void_zone"]
+    assert d.verdict == "void_zone"
+    fits = {k: v for k, v in d.fits.items() if k != "void_zone"}
+    each = [fit_model(replace(model, bounds=b, alternative_bounds=None), d.context,
+                      base_theta=d.base.theta[:3], fits=fits)
+            for b in (model.bounds, model.alternative_bounds)]
+    kept = fit_model(model, d.context, base_theta=d.base.theta[:3], fits=fits)
+    assert abs(each[0].rms_mm - each[1].rms_mm) > 0.01 * kept.rms_mm      # two minima apart
+    assert kept.rms_mm == min(f.rms_mm for f in each)
+    assert kept.bounds == min(each, key=lambda f: f.rms_mm).bounds
 
 
 def test_a_track_grid_struck_by_a_dipped_joint_is_named_at_its_frequency():
