@@ -249,8 +249,8 @@ def test_the_support_is_solved_once_per_set_of_contact_states():
     over = np.zeros((n, nv), bool)
     over[100:200, 4:8] = rng.random((100, 4)) > 0.5          # a few sets of states
     rhs = rng.random((n, nv, 3))
-    inverses, which = inverse = _support_inverse(gvv, over, -1.0, 0.0)
-    assert len(inverses) == np.unique(over, axis=0).shape[0] < 20
+    inverse = _support_inverse(gvv, over, -1.0, 0.0)
+    assert len(inverse.inverses) == np.unique(over, axis=0).shape[0] < 20
     ours = _support_apply(inverse, rhs)
     for i in (0, 101, 150, 199, 299):
         m = np.eye(nv) + gvv * np.where(over[i], 0.0, -1.0)[None, :]

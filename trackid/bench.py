@@ -263,8 +263,12 @@ def bench_designs(repeat=5, speed_m_s=30.0, rate_hz=2400.0):
     passing = offsets / speed_m_s
     tau = t[:, None] - passing[None, :]
     ringing = lambda: diag.ringing_columns(t, passing, 28.0, 0.1)
-    every_packet = lambda: diag.where_near(tau, diag.REACH * 0.1, lambda x: np.exp(
-        -np.abs(x) / 0.1 + 2j * np.pi * 28.0 * x)).sum(axis=1)
+
+    def every_packet():
+        p = diag.where_near(tau, diag.REACH * 0.1, lambda x: np.exp(
+            -np.abs(x) / 0.1 + 2j * np.pi * 28.0 * x)).sum(axis=1)
+        return np.column_stack([p.real, p.imag])
+
     points = np.linspace(-1.5, 1.5, 20)
     axles = -rel[::20, :8]
     loads = np.full(axles.shape, 80.0)
@@ -288,7 +292,6 @@ def bench_designs(repeat=5, speed_m_s=30.0, rate_hz=2400.0):
     rows = [("record", f"{offsets.size} axles at {speed_m_s:g} m/s, {t.size} samples at {rate_hz:g} Hz")]
     for label, ours, baseline in cases:
         (t_ours, x), (t_base, y) = best_of(ours, repeat), best_of(baseline, repeat)
-        x = x[:, 0] + 1j * x[:, 1] if x.ndim == 2 and x.shape[1] == 2 and np.iscomplexobj(y) else x
         diff = np.abs(x - y).max() / np.abs(y).max()
         rows.append((label, f"{1e3 * t_ours:.2f} ms / {1e3 * t_base:.2f} ms, ratio {t_base / t_ours:.1f}, "
                             f"largest difference {diff:.1e} of the largest value"))

@@ -79,7 +79,7 @@ References
 import time
 from dataclasses import dataclass, field, replace
 from functools import partial
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 from scipy import optimize
@@ -505,8 +505,9 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
             below=below, above=above, spacing_m=spacing_m, step_m=0.0, max_iterations=max_iterations,
             states=states)
         # linear interpolation, the weights shared by every column
-        j = np.clip(np.searchsorted(travel[keep], travel, side="right") - 1, 0, keep.size - 2)
-        w = ((travel - travel[keep][j]) / (travel[keep][j + 1] - travel[keep][j]))[:, None]
+        kept = travel[keep]
+        j = np.clip(np.searchsorted(kept, travel, side="right") - 1, 0, keep.size - 2)
+        w = ((travel - kept[j]) / (kept[j + 1] - kept[j]))[:, None]
         both = np.column_stack([cols, gap])
         both = both[j] + w * (both[j + 1] - both[j])
         return both[:, :-1], both[:, -1]
@@ -515,7 +516,8 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
     h = length / nv
     xv = start_m + h * (np.arange(nv) + 0.5)
     k = float(elastic.foundation_modulus(ei, L_m))
-    green = lambda d: elastic.shape_function(d, L_m) * float(elastic.peak_deflection(1.0, ei, L_m))
+    peak = float(elastic.peak_deflection(1.0, ei, L_m))               # m/N
+    green = lambda d: elastic.shape_function(d, L_m) * peak
     # only the axles within REACH * L of the zone change its support; each
     # sample's are gathered first (m of them at most), the others' elastic
     # line is the plain one (where_near)
@@ -528,13 +530,12 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
     # the others stand 1000 L off: their elastic line underflows to exactly 0
     x_near = np.where(gathered, np.take_along_axis(x_axle, idx, axis=1), end_m + 1e3 * L_m)
     loads_near = np.where(gathered, np.asarray(loads_kN, float)[idx], 0.0)
-    peak = float(elastic.peak_deflection(1.0, ei, L_m))               # m/N
     gvv = green(xv[:, None] - xv[None, :]) * k * h                    # (nv, nv)
     gsv = green(xv) * k * h                                            # (nv,)
     u0 = line_sums_at_points(xv, x_near, loads_near * 1e3, L_m) * peak  # (n, nv) m
-    # the support law's bend at the depth, per set of states (inverse[1] says which)
+    # the support law's bend at the depth, per set of states
     bend = lambda over, inverse: ((above - below) * depth_m
-                                  * (over[_firsts(inverse[1])] @ gvv.T)[inverse[1]])[..., None]
+                                  * (over[inverse.first] @ gvv.T)[inverse.which])[..., None]
 
     def settle(over):
         # the active set from ``over``: the states it settles at and their
@@ -560,8 +561,7 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
     # sensor: u_s = u_0,s - gsv (beta u_v - D (above - below) depth), with
     # u_v = (I + G beta)^-1 rhs: the sensor's row y = (gsv beta) (I + G beta)^-1
     # once per set of states, then a dot product per axle (not a solve)
-    inverses, which = inverse
-    y = np.einsum("uv,uvw->uw", gsv * beta[_firsts(which)], inverses)[which]    # (n, nv)
+    y = np.einsum("uv,uvw->uw", gsv * beta[inverse.first], inverse.inverses)[inverse.which]  # (n, nv)
     change = line_sums_at_axles(xv, x_near, y, L_m) * peak              # (n, m) m/N
     cols = elastic_columns(rel_m, L_m, ei) * 1e-6                      # m/N
     rows = np.nonzero(gathered)
@@ -641,9 +641,18 @@ def _thinned(travel, step_m):
 SUPPORT_CHUNK = 256
 
 
+class SupportInverse(NamedTuple):
+    """(I + G beta)^-1 per distinct set of contact states (:func:`_support_inverse`)."""
+
+    inverses: np.ndarray    # (u, nv, nv)
+    which: np.ndarray       # (n,): each sample's set
+    first: np.ndarray       # (u,): the first sample of each set
+
+
 def _support_inverse(gvv, over, below, above):
-    """(I + G beta)^-1 of every distinct set of contact states ``over`` (n, nv)
-    and which of them each sample has: (inverses (u, nv, nv), index (n,)).
+    """(I + G beta)^-1 of every distinct set of contact states ``over`` (n, nv),
+    which of them each sample has, and the first sample of each
+    (:class:`SupportInverse`).
 
     The matrix depends on the sample only through its contact states, and
     few samples differ in them (a wheel closes the gap over a handful of
@@ -654,18 +663,14 @@ def _support_inverse(gvv, over, below, above):
     _, first, which = np.unique(packed.view(np.dtype((np.void, packed.shape[1])))[:, 0],
                                 return_index=True, return_inverse=True)
     beta = np.where(over[first], above, below)                         # (u, nv)
-    return np.linalg.inv(np.eye(gvv.shape[0])[None] + gvv[None] * beta[:, None, :]), which
-
-
-def _firsts(which):
-    """The first sample of each set of contact states, from :func:`_support_inverse`'s index."""
-    return np.unique(which, return_index=True)[1]
+    return SupportInverse(np.linalg.inv(np.eye(gvv.shape[0])[None] + gvv[None] * beta[:, None, :]),
+                          which, first)
 
 
 def _support_apply(inverse, rhs):
     """X = (I + G beta)^-1 rhs for every sample, rhs (n, nv, k), with
     ``inverse`` from :func:`_support_inverse`."""
-    inverses, which = inverse
+    inverses, which = inverse.inverses, inverse.which
     out = np.empty_like(rhs)
     # in chunks of samples: the gathered inverses of a whole train would take
     # n nv^2 doubles
@@ -705,8 +710,8 @@ def ringing_columns(t_s, passing_s, frequency_hz, decay_s):
     numpy.ndarray, shape (n, 2)
     """
     c = np.sort(np.asarray(passing_s, float))
-    past, ahead = complex(-1.0 / decay_s, 2 * np.pi * frequency_hz), complex(1.0 / decay_s,
-                                                                              2 * np.pi * frequency_hz)
+    omega = 2 * np.pi * frequency_hz
+    past, ahead = complex(-1.0 / decay_s, omega), complex(1.0 / decay_s, omega)
     behind, before = np.ones(c.size, complex), np.ones(c.size, complex)
     for k in range(1, c.size):
         behind[k] += behind[k - 1] * np.exp(past * (c[k] - c[k - 1]))
