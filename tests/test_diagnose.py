@@ -15,8 +15,8 @@ import pytest
 
 from trackid import diagnose_cli
 from trackid.cli import format_fit
-from trackid.diagnose import (MAX_QUIET_TO_DIFFERENCE_NOISE, Diagnosis, ExtensionFit, Finding,
-                              _bounded_loads, context_from_fit, diagnose, noise_warnings,
+from trackid.diagnose import (EXTENSIONS, MAX_QUIET_TO_DIFFERENCE_NOISE, SLEEPER_SPACING_M, Diagnosis,
+                              ExtensionFit, Finding, _bounded_loads, context_from_fit, diagnose, noise_warnings,
                               format_diagnosis, is_candidate, verdict)
 from trackid.hidden import SAMPLING_RATE_HZ, hidden_cause_record
 from trackid.identify import fit_record
@@ -204,8 +204,9 @@ def test_each_extension_is_named_above_its_own_threshold():
                              se={"z_void_mm": 0.1})], noise) == "none"
     assert verdict([_finding("foundation_damping", -50.0, 0.003)], noise) == "none"
     assert verdict([_finding("foundation_damping", -50.0, 0.0045)], noise) == "foundation_damping"
-    assert verdict([_finding("discrete_supports", -50.0, 0.0015)], noise) == "none"
-    assert verdict([_finding("discrete_supports", -50.0, 0.0025)], noise) == "discrete_supports"
+    sleepers = {"parameters": {"spacing_m": 0.6}}
+    assert verdict([_finding("discrete_supports", -50.0, 0.0015, **sleepers)], noise) == "none"
+    assert verdict([_finding("discrete_supports", -50.0, 0.0025, **sleepers)], noise) == "discrete_supports"
     # the threshold does not replace the BIC's charge for the parameters
     assert verdict([_finding("nonlinear_foundation", -5.0, 0.003)], noise) == "none"
 
@@ -672,8 +673,6 @@ def test_hanging_sleepers_are_named_a_void_zone_with_their_gap():
 def test_a_ringing_pressed_on_the_track_grids_band_is_no_finding(monkeypatch):
     # a ringing that stops on the band's 15 Hz wants to be slower: it is no
     # track-grid frequency found, and the misfit it takes up stays unexplained
-    from trackid.diagnose import EXTENSIONS, is_candidate
-
     # (least_squares stops a hair inside a bound it runs into: 15.0001 Hz)
     for f_hz, named in ((15.0, "unexplained"), (15.0001, "unexplained"), (15.5, "track_grid_resonance")):
         ring = _finding("track_grid_resonance", -300.0, 0.05, parameters={"frequency_hz": f_hz})
@@ -700,8 +699,6 @@ def test_a_long_hanging_zone_rings_below_the_track_grids_band(monkeypatch):
     # ringing held at 15 Hz or more, as the track grid's is, a foundation
     # damping explained more and was named; the void's ringing is now also
     # fitted down to 6 Hz (Model.alternative_bounds)
-    from trackid.diagnose import EXTENSIONS
-
     record, train, truth = hidden_cause_record("hanging_sleepers", seed=517)
     fit = fit_record(record, train)
     d = diagnose(fit, holdout=False)
@@ -721,7 +718,7 @@ def test_the_voids_ringing_is_fitted_within_and_below_the_track_grids_band_and_t
     # verdict to its nested ringing, while within the track grid's band (15 Hz
     # and more) it left 0.135 mm; the designs' rounding since moves both
     # minima. Both regions are fitted from the grid and the better is kept
-    from trackid.diagnose import EXTENSIONS, fit_model
+    from trackid.diagnose import fit_model
 
     record, train, truth = hidden_cause_record("void_zone", seed=536)
     d = diagnose(fit_record(record, train), holdout=False)
@@ -1003,13 +1000,53 @@ def test_a_ringing_at_the_sleeper_passing_frequency_is_named_discrete_supports()
         == "track_grid_resonance"
     assert verdict([sleepers, replace(ring, delta_bic=-900.0)], 0.01) == "track_grid_resonance"
     # a spacing on the bound of its range is no sleeper spacing found
-    # where least_squares leaves it too: a hair inside (discrete seed 106 of the table)
-    for spacing in (0.8, 0.7999999999, 0.45 + 1e-10):
+    # where least_squares leaves it too: a hair inside
+    lo, hi = EXTENSIONS["discrete_supports"].bounds[0]
+    for spacing in (lo, lo + 1e-10 * lo):
         at_bound = {"spacing_m": spacing, "speed_m_s": 51.0 * spacing}
         assert verdict([replace(sleepers, parameters=at_bound), ring], 0.01) == "track_grid_resonance"
     # a spacing a millimetre inside is one found
-    inside = {"spacing_m": 0.799, "speed_m_s": 51.0 * 0.799}
+    inside = {"spacing_m": lo + 0.001, "speed_m_s": 51.0 * (lo + 0.001)}
     assert verdict([replace(sleepers, parameters=inside), ring], 0.01) == "discrete_supports"
+
+
+def test_a_ripple_fitted_wider_than_sleepers_are_laid_names_no_sleepers():
+    # the search reaches beyond the spacings that name sleepers, so that the
+    # fit of a spacing of 0.75 m stops where the record puts it
+    lo, hi = EXTENSIONS["discrete_supports"].bounds[0]
+    named_lo, named_hi = SLEEPER_SPACING_M
+    assert lo == named_lo and hi > named_hi >= 0.75 * 1.13
+    ring = _finding("track_grid_resonance", -805.0, 0.5, parameters={"frequency_hz": 40.0})
+    for spacing, name in [(named_hi - 0.001, "discrete_supports"), (named_hi + 0.001, "track_grid_resonance"),
+                          (hi, "track_grid_resonance")]:
+        sleepers = _finding("discrete_supports", -900.0, 0.6,
+                            parameters={"spacing_m": spacing, "speed_m_s": 30.0})
+        assert is_candidate(sleepers, 0.01) == (name == "discrete_supports")
+        assert verdict([sleepers, ring], 0.01) == name
+    # alone, it names nothing
+    assert verdict([sleepers], 0.01) == "none"
+
+
+def test_sleepers_laid_wide_are_found_inside_the_search_and_a_wider_ripple_is_a_ringing(monkeypatch):
+    # sleepers 0.745 m apart at 16.7 m/s (discrete seed 106): the fit reads
+    # them 10 % long, beyond the 0.8 m where the search used to stop
+    d, truth = diagnosed("discrete_supports", 106)
+    sleepers = d.finding("discrete_supports")
+    lo, hi = EXTENSIONS["discrete_supports"].bounds[0]
+    assert truth["spacing_m"] == pytest.approx(0.745, abs=1e-3) and d.verdict == "discrete_supports"
+    assert 0.8 < sleepers.parameters["spacing_m"] < SLEEPER_SPACING_M[1]
+    # a ringing at 40 Hz (track-grid seed 232, 31.6 m/s) that the modulation
+    # fits at 0.91 m, explaining more than the ringing: no sleepers are laid so wide
+    record, train, _ = hidden_cause_record("track_grid_resonance", seed=232)
+    d = diagnose(fit_record(record, train))
+    sleepers = d.finding("discrete_supports")
+    assert SLEEPER_SPACING_M[1] < sleepers.parameters["spacing_m"] < 0.99 * hi
+    assert sleepers.explained_mm > d.finding("track_grid_resonance").explained_mm
+    assert not is_candidate(sleepers, d.noise_mm)
+    assert any("where it names the cause" in n for n in sleepers.notes)
+    assert d.verdict == "track_grid_resonance"
+    monkeypatch.setitem(EXTENSIONS, "discrete_supports", replace(EXTENSIONS["discrete_supports"], names_within=()))
+    assert verdict(d.findings, d.noise_mm, d.base.rms_mm) == "discrete_supports"
 
 
 def test_how_the_modulation_scales_with_the_loads_names_sleepers_or_track_grid():
