@@ -38,6 +38,71 @@ def shape_function(x, L):
     return np.exp(-u) * (np.cos(u) + np.sin(u))
 
 
+def sleeper_bend_shape(x, L, spacing):
+    r"""The elastic line's first-order change over a support that varies at the sleeper spacing.
+
+    A foundation modulus k (1 + eps cos(2 pi y / a + psi)), the harmonic at
+    the spacing a of discrete supports, changes the deflection at the sensor
+    x_s under a load F at x_s + x by, to first order in eps,
+
+    .. math:: \delta z = -\frac{\epsilon}{2}\,\frac{F}{2kL}\,
+              \mathrm{Re}\left[e^{i(2\pi x_s/a + \psi)} R(x)\right], \qquad
+              R(x) = \frac{1}{L}\int \eta(u)\,\eta(u - x)\,e^{2\pi i u/a}\,du:
+
+    the load's line, Eq. (9), pressing on the varying support, seen at the
+    sensor through the line of a unit load there (the beam's Green's
+    function, [2]). Closed form over the three stretches before the sensor,
+    between sensor and load and beyond the load, from
+    eta(u) = Re[(1 - i) e^{(-1 + i)|u|/L}]; R(-x) = conj R(x).
+
+    For L >> a it tends to the line modulated at the load's place among the
+    sleepers, eta(x) e^{2 pi i x / a}, plus the line scaled by the sensor's
+    place, each times a constant; at the L / a of track (1 to 2) it does not:
+    the modulated line fitted to R finds a spacing 5-15 % too long.
+
+    Parameters
+    ----------
+    x : array_like
+        Load minus sensor position [m].
+    L : float
+        Characteristic length [m].
+    spacing : float
+        Sleeper spacing a [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        R [-], complex.
+    """
+    x = np.asarray(x, dtype=float)
+    s = np.abs(x)
+    iq = 2j * np.pi / spacing
+    # eta(u) = (1/2) sum_p c_p exp(m_p |u|); on each stretch the integral is
+    # a sum of exp(m_load s) and exp((m_sensor + iq) s): four waves in all
+    terms = ((1.0 - 1.0j, (-1.0 + 1.0j) / L), (1.0 + 1.0j, (-1.0 - 1.0j) / L))
+    weights, linear = {}, {}        # of exp(lambda s), and of s exp(lambda s)
+    for c_sensor, m_sensor in terms:
+        for c_load, m_load in terms:
+            c = c_sensor * c_load
+            z = m_sensor - m_load + iq                 # the stretch between them; 0 where a = pi L
+            out = m_sensor + iq
+            weights[m_load] = weights.get(m_load, 0.0) + c / (iq - m_sensor - m_load)   # before
+            weights[out] = weights.get(out, 0.0) - c / (m_sensor + m_load + iq)         # beyond
+            if z == 0:
+                linear[m_load] = linear.get(m_load, 0.0) + c
+            else:
+                weights[out] += c / z
+                weights[m_load] -= c / z
+    # two exponentials make the four: exp(m_2 s) = conj(exp(m_1 s)) for real s
+    decay, turn = np.exp(terms[0][1] * s), np.exp(iq * s)
+    waves = {terms[0][1]: decay, terms[1][1]: np.conj(decay)}
+    waves.update({m + iq: w * turn for m, w in list(waves.items())})
+    total = sum(w * waves[m] for m, w in weights.items())
+    total = total + sum(w * s * waves[m] for m, w in linear.items())
+    R = total / (4.0 * L)
+    return np.where(x >= 0, R, np.conj(R))
+
+
 def characteristic_length(ei, k):
     r"""Characteristic length L = (4 EI / k)^{1/4}, Eq. (8).
 
