@@ -39,10 +39,8 @@ The base model is Eq. (10) with one L for the passage, a constant offset
                         (2: r, z_e)
 ``sensor_base_motion``  rail minus the reference beam's foot on an elastic
                         half-space, Boussinesq (2: amplitude, distance)
-``discrete_supports``   the two first-order ripples of a support that varies
-                        at the sleeper spacing a: each wheel's line moved
-                        with it over the sleepers, and the rail it bends
-                        over them (5: a, two phase components each)
+``discrete_supports``   elastic line modulated at the sleeper spacing a
+                        (3: a, two phase components)
 ``track_grid_resonance``  an oscillation of the track grid about each passing
                         wheel, the same for every wheel (4: frequency,
                         decay time, two phase components)
@@ -953,26 +951,18 @@ def _base_motion_design(ctx, th, loads):
 
 
 def _discrete_design(ctx, th, loads, *, per_wheel=True):
-    # the two first-order ripples of a support that varies at the spacing a,
-    # each scaled by the wheel's load: the wheel's line moved by its force as
-    # it rolls over the sleepers, the basin times (c cos + s sin) of its place
-    # among them; and the rail bent by the wheel over the varying support, seen
-    # at the sensor (elastic.sleeper_bend_shape; alone, the first is that
-    # bend's limit for L >> a and finds a too long: +8 % at 16 m/s, a = 0.65 m).
-    # The coefficients enter linearly with the loads of the previous pass, so
-    # that each spacing of the start grid is judged with its best ripples.
+    # the basin modulated by (1 + cos c + sin s) at the wheel's place among the
+    # sleepers; c and s enter linearly with the loads of the previous pass, so
+    # that each spacing of the start grid is judged with its best modulation.
     # per_wheel=False gives every wheel the mean load's ripple (UNIFORM_RIPPLE)
     rel = ctx.relative_m(th["shift_s"], th["speed_m_s"])
-    L, a = th["L_m"], th["spacing_m"]
-    basin = elastic_columns(rel, L, ctx.ei)
+    basin = elastic_columns(rel, th["L_m"], ctx.ei)
     weight = loads if per_wheel else np.full_like(loads, np.mean(loads[ctx.active]))
-    weight = np.where(ctx.active, weight, 0.0)[None, :]
+    loaded = basin * np.where(ctx.active, weight, 0.0)[None, :]
     # the phase only where the basin is not zero
-    rolling = (basin * weight * where_near(rel, REACH * L, lambda x: np.exp(2j * np.pi * x / a))).sum(axis=1)
-    bend = where_near(rel, REACH * L, lambda x: elastic.sleeper_bend_shape(-x, L, a))
-    bend = (bend * weight).sum(axis=1) * elastic.peak_deflection(1e3, ctx.ei, L) * 1e3
-    return basin, np.hstack([_offset(ctx), np.column_stack([rolling.real, rolling.imag,
-                                                            bend.real, bend.imag])]), None
+    turn = where_near(rel, REACH * th["L_m"], lambda x: np.exp(2j * np.pi * x / th["spacing_m"]))
+    ripple = (loaded * turn).sum(axis=1)
+    return basin, np.hstack([_offset(ctx), np.column_stack([ripple.real, ripple.imag])]), None
 
 
 def _resonance_design(ctx, th, loads):
@@ -1142,8 +1132,7 @@ EXTENSIONS = {
                                 lambda ctx, fits: [[0.02, 1.5], [0.02, 3.0]], ((0.0, 1.0), (0.5, 8.0)),
                                 _base_motion_design),
     "discrete_supports": Model("discrete_supports", ("spacing_m",), _spacing_start, (SPACING_RANGE_M,),
-                               _discrete_design, coefficients=("cos", "sin", "bend_cos", "bend_sin"),
-                               load_dependent=True,
+                               _discrete_design, coefficients=("cos", "sin"), load_dependent=True,
                                polish=3, min_explained=MIN_EXPLAINED_UNMATCHED,
                                names_within=(("spacing_m", SLEEPER_SPACING_M),)),
     # a ringing pressed against the band's 15 Hz is something slower (the
