@@ -17,7 +17,7 @@ from trackid import diagnose_cli
 from trackid.cli import format_fit
 from trackid.diagnose import (EXTENSIONS, MAX_QUIET_TO_DIFFERENCE_NOISE, SLEEPER_SPACING_M, Diagnosis,
                               ExtensionFit, Finding, _bounded_loads, context_from_fit, diagnose, noise_warnings,
-                              format_diagnosis, is_candidate, verdict)
+                              explained_threshold_mm, format_diagnosis, is_candidate, verdict)
 from trackid.hidden import SAMPLING_RATE_HZ, hidden_cause_record
 from trackid.identify import fit_record
 from trackid.passage import noise_level
@@ -202,13 +202,44 @@ def test_each_extension_is_named_above_its_own_threshold():
     assert verdict([_finding("nonlinear_foundation", -20.0, 0.0013)], noise) == "none"
     assert verdict([_finding("void_zone", -20.0, 0.0017, parameters={"z_void_mm": 2.0},
                              se={"z_void_mm": 0.1})], noise) == "none"
-    assert verdict([_finding("foundation_damping", -50.0, 0.003)], noise) == "none"
+    clean_track = {"parameters": {"damping_MN_s_per_m2": 0.008}, "se": {"damping_MN_s_per_m2": 0.002}}
+    assert verdict([_finding("foundation_damping", -50.0, 0.003, **clean_track)], noise) == "none"
     assert verdict([_finding("foundation_damping", -50.0, 0.0045)], noise) == "foundation_damping"
     sleepers = {"parameters": {"spacing_m": 0.6}}
     assert verdict([_finding("discrete_supports", -50.0, 0.0015, **sleepers)], noise) == "none"
     assert verdict([_finding("discrete_supports", -50.0, 0.0025, **sleepers)], noise) == "discrete_supports"
     # the threshold does not replace the BIC's charge for the parameters
     assert verdict([_finding("nonlinear_foundation", -5.0, 0.003)], noise) == "none"
+
+
+def test_a_damping_found_well_above_a_clean_track_s_is_named_below_its_rms_threshold():
+    noise = 0.01
+
+    def damping(value, se, delta_bic=-50.0, explained_mm=0.003):
+        return _finding("foundation_damping", delta_bic, explained_mm,
+                        parameters={"damping_MN_s_per_m2": value}, se={"damping_MN_s_per_m2": se})
+
+    assert verdict([damping(0.12, 0.01)], noise) == "foundation_damping"
+    assert verdict([damping(0.06, 0.01)], noise) == "none"            # 2 SE reach down to 0.04
+    assert verdict([damping(0.12, 0.01, delta_bic=-5.0)], noise) == "none"
+    # it waives the RMS threshold, not the comparison: what explains more wins
+    stiffening = _finding("nonlinear_foundation", -80.0, 0.0035)
+    assert verdict([damping(0.12, 0.01), stiffening], noise) == "nonlinear_foundation"
+
+
+def test_a_damped_stiff_track_is_named_by_its_damping():
+    # damping seed 107 at 5 um: 0.12 MN s/m^2 on a stiff track (L = 0.67 m)
+    # at 27 m/s explains only 0.32 noise levels, short of the 0.4 that the
+    # damping must explain on the strength of its RMS, but is found 11 SE
+    # above zero; before DAMPING_NAMED_ABOVE it was "none"
+    record, train, truth = hidden_cause_record("foundation_damping", seed=107)
+    d = diagnose(fit_record(record, train), holdout=False)
+    f = d.finding("foundation_damping")
+    assert f.explained_mm < explained_threshold_mm("foundation_damping", d.noise_mm)
+    assert d.verdict == "foundation_damping"
+    found, se = f.parameters["damping_MN_s_per_m2"], f.se["damping_MN_s_per_m2"]
+    assert abs(found - truth["damping_MN_s_per_m2"]) < min(2 * se, 0.1 * truth["damping_MN_s_per_m2"])
+    assert any("the value counts for naming the cause" in n for n in f.notes)
 
 
 def test_a_small_stiffening_is_named():
@@ -424,7 +455,8 @@ def test_a_knock_on_the_reference_beam_neither_fakes_nor_hides_a_track_cause(cau
 def test_none_only_where_the_base_model_explains_the_record_within_its_noise():
     # DESIGN section 3: "none" when the base model explains the record within
     # its noise; a misfit that no extension takes up is "unexplained"
-    weak = _finding("foundation_damping", -50.0, 0.001)
+    weak = _finding("foundation_damping", -50.0, 0.001, parameters={"damping_MN_s_per_m2": 0.008},
+                    se={"damping_MN_s_per_m2": 0.002})
     assert verdict([weak], 0.01, base_rms_mm=0.0105) == "none"       # 0.32 noise levels beyond it
     assert verdict([weak], 0.01, base_rms_mm=0.03) == "unexplained"
     assert verdict([weak, _finding("void_zone", -900.0, 0.025, parameters={"z_void_mm": 2.0},

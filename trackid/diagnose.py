@@ -106,8 +106,20 @@ MIN_DELTA_BIC = 10.0
 #: the dynamics of every passage a little (inertia, the small damping, the
 #: unsprung masses); the extensions that reshape every basin in time (damping,
 #: ground motion, the track grid's ringing) absorb up to 0.36 noise levels of
-#: a clean record with a BIC gain: for them this share.
+#: a clean record with a BIC gain: for them this share. (What the damping takes
+#: up there is mostly the clean track's own small damping, at most 0.01 MN s/m^2:
+#: on 200 clean records of seeds 100-149, 200-249, 400-449 and 500-549 at 5 um
+#: its fit lies within two standard errors of that truth in 167;
+#: ``DAMPING_NAMED_ABOVE``.)
 MIN_EXPLAINED_TO_NOISE = 0.4
+#: A foundation damping [MN s/m^2] identified two standard errors above this
+#: names the cause whatever RMS it explains (``Model.names_above``): a fifth of
+#: seeds/000's 0.25 MN s/m^2 (Table 1), five times the most a clean record of
+#: trackid.hidden carries. Of the 49 clean records of seeds 100-149, 200-249,
+#: 400-449 and 500-549 at 5 um whose damping lowers the BIC by 10, none has it
+#: 2 SE above 0.0072; the damped records it misses below 0.4 noise levels, stiff
+#: tracks, have theirs found at 0.10-0.27, 8-20 SE above zero.
+DAMPING_NAMED_ABOVE = 0.05
 #: Extensions that never lowered a clean record's BIC by ``MIN_DELTA_BIC`` (a
 #: void, the stiffening support, an acceleration, the zero line's drift and
 #: its step: at best -4 on clean seeds 0-39, 0.15 noise levels; the sleepers'
@@ -793,6 +805,10 @@ class Model:
         narrower than their ``bounds``: the fit places them where the record
         wants, and a finding beyond is not of this cause
         (:func:`outside_named_range`).
+    names_above : tuple of (str, float)
+        Extra parameters that name the cause by their value: a finding with
+        one two standard errors above its value needs the BIC gain but not
+        ``min_explained`` (:func:`clearly_above`).
     """
 
     name: str
@@ -812,6 +828,7 @@ class Model:
     alternative_bounds: tuple = None
     inside: tuple = ()
     names_within: tuple = ()
+    names_above: tuple = ()
 
     @property
     def n_params(self):
@@ -1108,7 +1125,8 @@ EXTENSIONS = {
                           min_explained=MIN_EXPLAINED_UNMATCHED,
                           kinematic_start=lambda ctx: [ctx.start["passage"]]),
     "foundation_damping": Model("foundation_damping", ("damping_MN_s_per_m2",),
-                                lambda ctx, fits: [[0.05], [0.3]], ((0.0, 5.0),), _damped_design),
+                                lambda ctx, fits: [[0.05], [0.3]], ((0.0, 5.0),), _damped_design,
+                                names_above=(("damping_MN_s_per_m2", DAMPING_NAMED_ABOVE),)),
     # the void named is one under the sensor, at least two sleeper bays long
     # (a hanging sleeper leaves the rail unsupported between its sound
     # neighbours); shorter unsupported rail is the span between sleepers.
@@ -1753,18 +1771,21 @@ def is_candidate(finding, noise_mm):
     ``inside`` parameters stopped on a bound (:func:`pressed_on_bounds`) and
     none of its ``names_within`` lies outside the range where it names the
     cause (:func:`outside_named_range`), it explains at least its model's
-    ``min_explained`` noise levels of RMS, its model's defining parameter
+    ``min_explained`` noise levels of RMS or has a ``names_above`` parameter
+    clearly above its value (:func:`clearly_above`), its model's defining parameter
     (``Model.defining``) is two standard errors from zero and, if a
     deflection [mm], beyond the noise; a ringing's or the sleepers'
     modulation's explained RMS is counted beyond the steady line the record
     shows before the train (:func:`beyond_steady_line_mm`); a step of the
     zero line shows across the train (:func:`step_confirmed`)."""
-    name = EXTENSIONS[finding.cause].defining
+    model = EXTENSIONS[finding.cause]
+    name = model.defining
     floor = 0.0 if name is None else max(2 * finding.se[name], noise_mm if name.endswith("_mm") else 0.0)
     return (finding.delta_bic <= -MIN_DELTA_BIC
-            and not pressed_on_bounds(EXTENSIONS[finding.cause], finding.parameters)
-            and not outside_named_range(EXTENSIONS[finding.cause], finding.parameters)
-            and beyond_steady_line_mm(finding) >= explained_threshold_mm(finding.cause, noise_mm)
+            and not pressed_on_bounds(model, finding.parameters)
+            and not outside_named_range(model, finding.parameters)
+            and (beyond_steady_line_mm(finding) >= explained_threshold_mm(finding.cause, noise_mm)
+                 or bool(clearly_above(model, finding.parameters, finding.se)))
             and (name is None or abs(finding.parameters[name]) > floor)
             and (finding.cause != "zero_line_step" or step_confirmed(finding)))
 
@@ -1772,6 +1793,11 @@ def is_candidate(finding, noise_mm):
 def outside_named_range(model, parameters):
     """The parameters of ``model.names_within`` outside the range in which they name the cause, by name."""
     return tuple(p for p, (lo, hi) in model.names_within if not lo <= parameters[p] <= hi)
+
+
+def clearly_above(model, parameters, se):
+    """The parameters of ``model.names_above`` two standard errors ``se`` above their value, by name."""
+    return tuple(p for p, value in model.names_above if parameters[p] - 2 * se[p] > value)
 
 
 def pressed_on_bounds(model, parameters):
@@ -2037,8 +2063,14 @@ def new_finding(ctx, base, cause, ext, seconds):
     """The Finding of extension fit ``ext`` of ``cause`` against the base fit ``base``."""
     model = EXTENSIONS[cause]
     reported, notes = _reported(ctx, model, ext)
+    se = _reported_se(ctx, model, ext)
+    if rms_beyond(base.rms_mm, ext.rms_mm) < explained_threshold_mm(cause, ctx.noise_mm):
+        notes += tuple(f"{p} = {reported[p]:.3g} +- {se[p]:.2g} lies more than two standard errors "
+                       f"above {value:g}: the value counts for naming the cause, not the RMS "
+                       "explained" for p, value in model.names_above
+                       if p in clearly_above(model, reported, se))
     nan = float("nan")
-    return Finding(cause, reported, _reported_se(ctx, model, ext), base.rms_mm, ext.rms_mm,
+    return Finding(cause, reported, se, base.rms_mm, ext.rms_mm,
                    delta_bic(ctx.z_mm - base.prediction_mm, ctx.z_mm - ext.prediction_mm,
                              model.n_params, ctx.noise_rho),
                    nan, nan, model.n_params, seconds, notes=notes)
