@@ -92,7 +92,10 @@ and 25 of 50 discrete-support records (against the noise: 4 and 18). A stiffenin
 record by 2.9-52 noise levels RMS, and the base fit's free loads and L take
 up all but 0-5.5 of them. The ranges are kept
 as they are met on track rather than narrowed to the detectable part; the
-table counts these records as misses.
+table counts these records as misses where they are not named. (A damping
+is also named below its threshold where its fitted value is clear,
+``trackid.diagnose.DAMPING_NAMED_ABOVE``: all 4 at 5 um, 15 of the 18 at
+15 um.)
 
 The forward model is integrated by default at ``dt = 4e-4 s`` (over 30 steps
 a period of a 70 Hz track grid) on a 0.05 m rail grid: against dt = 2e-4 s a
