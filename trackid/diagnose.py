@@ -115,10 +115,11 @@ MIN_EXPLAINED_TO_NOISE = 0.4
 #: A foundation damping [MN s/m^2] identified two standard errors above this
 #: names the cause whatever RMS it explains (``Model.names_above``): a fifth of
 #: seeds/000's 0.25 MN s/m^2 (Table 1), five times the most a clean record of
-#: trackid.hidden carries. Of the 49 clean records of seeds 100-149, 200-249,
+#: trackid.hidden carries. Of the 37 clean records of seeds 100-149, 200-249,
 #: 400-449 and 500-549 at 5 um whose damping lowers the BIC by 10, none has it
-#: 2 SE above 0.0072; the damped records it misses below 0.4 noise levels, stiff
-#: tracks, have theirs found at 0.10-0.27, 8-13 SE above zero.
+#: 2 SE above 0.0072; the damped records whose damping explains less than 0.4
+#: noise levels (stiff tracks, damping seeds 107, 120, 140 and 144 at 5 um) have
+#: theirs found at 0.10-0.27, 8-13 SE above zero.
 DAMPING_NAMED_ABOVE = 0.05
 #: Extensions that never lowered a clean record's BIC by ``MIN_DELTA_BIC`` (a
 #: void, the stiffening support, an acceleration, the zero line's drift and
