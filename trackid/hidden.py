@@ -9,10 +9,13 @@ noise, mains hum and quantisation. The truth travels with the record.
 The train is the first two vehicles (``sizes={"vehicles": n}``: n) of a random catalogue entry, loads
 scattered +-10 % about the nominal ones, speed 15-45 m/s; the track is the
 one-beam model with a random stiffness (L 0.6-0.9 m) and the small foundation
-damping of a clean record (at most 0.01 MN s/m^2, below what 5 um of noise
-reveals at that stiffness; a clean record's truth gives it as
-``background_damping_MN_s_per_m2``, which a softer track, L = 1.1 m, does
-reveal) unless the hidden cause is ``foundation_damping``. The causes:
+damping of a clean record (at most 0.01 MN s/m^2; a clean record's truth
+gives it as ``background_damping_MN_s_per_m2``) unless the hidden cause is
+``foundation_damping``. At that stiffness 5 um of noise shows it without
+naming it: the damping's fit finds it within two standard errors in 167 of
+200 clean records (README), but it explains less than the damping's
+threshold there and lies below ``trackid.diagnose.DAMPING_NAMED_ABOVE``; a
+softer track, L = 1.1 m, has it named. The causes:
 
 ``foundation_damping``
     0.1-0.6 MN s/m^2 at 25-45 m/s.
