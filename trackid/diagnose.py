@@ -2066,10 +2066,10 @@ def new_finding(ctx, base, cause, ext, seconds):
     reported, notes = _reported(ctx, model, ext)
     se = _reported_se(ctx, model, ext)
     if rms_beyond(base.rms_mm, ext.rms_mm) < explained_threshold_mm(cause, ctx.noise_mm):
-        notes += tuple(f"{p} = {reported[p]:.3g} +- {se[p]:.2g} lies more than two standard errors "
-                       f"above {value:g}: the value counts for naming the cause, not the RMS "
-                       "explained" for p, value in model.names_above
-                       if p in clearly_above(model, reported, se))
+        for p in clearly_above(model, reported, se):
+            notes += (f"{p} = {reported[p]:.3g} +- {se[p]:.2g} lies more than two standard errors "
+                      f"above {dict(model.names_above)[p]:g}: the value counts for naming the cause, "
+                      "not the RMS explained",)
     nan = float("nan")
     return Finding(cause, reported, se, base.rms_mm, ext.rms_mm,
                    delta_bic(ctx.z_mm - base.prediction_mm, ctx.z_mm - ext.prediction_mm,
