@@ -240,6 +240,13 @@ def test_a_damped_stiff_track_is_named_by_its_damping():
     found, se = f.parameters["damping_MN_s_per_m2"], f.se["damping_MN_s_per_m2"]
     assert abs(found - truth["damping_MN_s_per_m2"]) < min(2 * se, 0.1 * truth["damping_MN_s_per_m2"])
     assert any("the value counts for naming the cause" in n for n in f.notes)
+    # the table's "needs" and the JSON say the threshold was waived, and by what
+    row = next(r for r in format_diagnosis(d).splitlines() if r.startswith("foundation_damping"))
+    assert row.split()[4] == "value"
+    doc = next(g for g in d.to_dict()["findings"] if g["cause"] == "foundation_damping")
+    assert doc["explained_threshold_waived_by"] == ["damping_MN_s_per_m2"]
+    assert all(g["explained_threshold_waived_by"] == [] for g in d.to_dict()["findings"]
+               if g["cause"] != "foundation_damping")
 
 
 def test_a_small_stiffening_is_named():

@@ -1786,7 +1786,7 @@ def is_candidate(finding, noise_mm):
             and not pressed_on_bounds(model, finding.parameters)
             and not outside_named_range(model, finding.parameters)
             and (beyond_steady_line_mm(finding) >= explained_threshold_mm(finding.cause, noise_mm)
-                 or bool(clearly_above(model, finding.parameters, finding.se)))
+                 or bool(named_by_value(finding, noise_mm)))
             and (name is None or abs(finding.parameters[name]) > floor)
             and (finding.cause != "zero_line_step" or step_confirmed(finding)))
 
@@ -1799,6 +1799,17 @@ def outside_named_range(model, parameters):
 def clearly_above(model, parameters, se):
     """The parameters of ``model.names_above`` two standard errors ``se`` above their value, by name."""
     return tuple(p for p, value in model.names_above if parameters[p] - 2 * se[p] > value)
+
+
+def named_by_value(finding, noise_mm):
+    """The parameters that name the finding's cause in place of the RMS it
+    explains: where it explains (beyond the steady line,
+    :func:`beyond_steady_line_mm`) less than its threshold, those of its
+    model's ``names_above`` that are :func:`clearly_above` their value; empty
+    otherwise, and where the threshold is met."""
+    if beyond_steady_line_mm(finding) >= explained_threshold_mm(finding.cause, noise_mm):
+        return ()
+    return clearly_above(EXTENSIONS[finding.cause], finding.parameters, finding.se)
 
 
 def pressed_on_bounds(model, parameters):
@@ -1947,7 +1958,8 @@ class Diagnosis:
                 "noise_mm": self.noise_mm, "noise_lag1_correlation": self.context.noise_rho,
                 "verdict": self.verdict,
                 "findings": [{**f.to_dict(),
-                              "explained_threshold_mm": explained_threshold_mm(f.cause, self.noise_mm)}
+                              "explained_threshold_mm": explained_threshold_mm(f.cause, self.noise_mm),
+                              "explained_threshold_waived_by": list(named_by_value(f, self.noise_mm))}
                              for f in sorted(self.findings, key=lambda f: f.delta_bic)],
                 "residual_analysis": self.residuals, "warnings": list(self.warnings),
                 "seconds": self.seconds}
@@ -2065,16 +2077,15 @@ def new_finding(ctx, base, cause, ext, seconds):
     model = EXTENSIONS[cause]
     reported, notes = _reported(ctx, model, ext)
     se = _reported_se(ctx, model, ext)
-    if rms_beyond(base.rms_mm, ext.rms_mm) < explained_threshold_mm(cause, ctx.noise_mm):
-        for p in clearly_above(model, reported, se):
-            notes += (f"{p} = {reported[p]:.3g} +- {se[p]:.2g} lies more than two standard errors "
-                      f"above {dict(model.names_above)[p]:g}: the value counts for naming the cause, "
-                      "not the RMS explained",)
     nan = float("nan")
-    return Finding(cause, reported, se, base.rms_mm, ext.rms_mm,
-                   delta_bic(ctx.z_mm - base.prediction_mm, ctx.z_mm - ext.prediction_mm,
-                             model.n_params, ctx.noise_rho),
-                   nan, nan, model.n_params, seconds, notes=notes)
+    f = Finding(cause, reported, se, base.rms_mm, ext.rms_mm,
+                delta_bic(ctx.z_mm - base.prediction_mm, ctx.z_mm - ext.prediction_mm,
+                          model.n_params, ctx.noise_rho),
+                nan, nan, model.n_params, seconds, notes=notes)
+    return replace(f, notes=notes + tuple(
+        f"{p} = {reported[p]:.3g} +- {se[p]:.2g} lies more than two standard errors above "
+        f"{dict(model.names_above)[p]:g}: the value counts for naming the cause, not the RMS explained"
+        for p in named_by_value(f, ctx.noise_mm)))
 
 
 def step_finding(ctx, base, ext, drift, seconds):
@@ -2301,8 +2312,10 @@ def format_diagnosis(d):
                   f"{'dBIC':>10} {'holdout':>16}  parameters"]
     for f in sorted(d.findings, key=lambda f: f.delta_bic):
         par = ", ".join(f"{k}={v:.4g}" for k, v in f.parameters.items() if k != "L_m")
+        needs = ("value" if named_by_value(f, d.noise_mm)
+                 else f"{explained_threshold_mm(f.cause, d.noise_mm):.4f}")
         lines.append(f"{f.cause:<22} {f.n_params:>2} {f.rms_after_mm:>10.4f} {f.explained_mm:>10.4f} "
-                     f"{explained_threshold_mm(f.cause, d.noise_mm):>7.4f} {f.delta_bic:>10.1f} "
+                     f"{needs:>7} {f.delta_bic:>10.1f} "
                      f"{f.holdout_rms_before_mm:>7.4f}->{f.holdout_rms_after_mm:<7.4f}  {par}")
     scaling = next((f.load_scaling_delta_bic for f in d.findings if f.cause == "discrete_supports"),
                    float("nan"))
@@ -2327,6 +2340,6 @@ def format_diagnosis(d):
     lines += [f"WARNING  {w}" for w in d.warnings]
     lines += [f"cost     {d.seconds:.1f} s",
               "  rms in mm; needs: the rms an extension must explain to be named (its share of the "
-              "noise); dBIC < 0 favours the extension (AR(1) effective sample count); "
+              "noise; value: named by a parameter's value instead, see its note); dBIC < 0 favours the extension (AR(1) effective sample count); "
               "holdout: rms on held-out bogies before -> after"]
     return "\n".join(lines)
