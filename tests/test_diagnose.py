@@ -49,6 +49,7 @@ def diagnosed(cause, seed):
 def test_hidden_cause_is_named_and_its_parameter_found(cause, seed, name, truth_name, tol):
     d, truth = diagnosed(cause, seed)
     assert d.verdict == cause, [(f.cause, f.delta_bic, f.explained_mm) for f in d.findings]
+    assert not any(n.startswith("fits worse than no void") for n in d.finding(cause).notes)
     found = d.finding(cause).parameters[name] * (2.0 if name == "drift_P1_mm" else 1.0)
     assert found == pytest.approx(truth[truth_name], rel=tol)
 
@@ -58,7 +59,11 @@ def test_clean_record_has_no_cause():
     assert d.verdict == "none"
     assert d.base.rms_mm < 1.3 * d.noise_mm
     # the void was fitted, and the supports kept for its fit are not carried
-    assert d.finding("void_zone").seconds > 0 and d.context.void_supports == {}
+    void = d.finding("void_zone")
+    assert void.seconds > 0 and d.context.void_supports == {}
+    # its zone carries no tension at depth 0: it fits worse than no void, and says why
+    assert void.rms_after_mm > void.rms_before_mm and void.delta_bic > 0
+    assert any(n.startswith("fits worse than no void") for n in void.notes)
 
 
 def test_a_finding_beats_the_base_in_rms_bic_and_held_out_bogies():

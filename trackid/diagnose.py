@@ -774,8 +774,9 @@ class Model:
         Refit the time shift and speed with the shape (else held at the base's).
     nests : tuple of str
         Causes whose models this one contains (it reduces to them at some of
-        its parameters): it is fitted after them and must beat them by the
-        BIC margin to take the verdict from them.
+        its parameters, or nearly: a void of depth 0 keeps its zone without
+        tension): it is fitted after them and must beat them by the BIC
+        margin to take the verdict from them.
     polish : int
         How many of the best starts of the grid are refined (the start's cost
         ranks them poorly where the optimum lies across a change of contact
@@ -1002,8 +1003,9 @@ def _void_start(ctx, fits):
     # the ringing starts where the track grid's ringing was fitted, else at the span's ~30 Hz
     ring = fits.get("track_grid_resonance")
     f, T = (ring.parameters["frequency_hz"], ring.parameters["decay_s"]) if ring else (30.0, 0.03)
-    # depth 0 is the ringing alone: the fit is never worse than no void; a
-    # depth beyond the deepest basin is a zone the wheels never close
+    # depth 0 is a zone without tension (Eq. 1), not the base's line: the fit
+    # can end worse than no void (new_finding's note); a depth beyond the
+    # deepest basin is a zone the wheels never close
     return [[0.0, 1.2, 0.0, f, T]] + [[d * peak, length, 0.0, f, T]
                                       for d in (0.3, 0.7, 1.5) for length in (1.2, 2.5, 4.0)]
 
@@ -2077,6 +2079,12 @@ def new_finding(ctx, base, cause, ext, seconds):
     model = EXTENSIONS[cause]
     reported, notes = _reported(ctx, model, ext)
     se = _reported_se(ctx, model, ext)
+    if cause == "void_zone" and ext.rms_mm > base.rms_mm:
+        # in 1244 of the 2860 diagnoses logged in sessions 34-35, most of them without a void
+        notes += (f"fits worse than no void (rms {ext.rms_mm:.4f} against {base.rms_mm:.4f} mm): "
+                  f"its zone, {EXTENSIONS[cause].bounds[1][0]:g} m long at least, carries no tension "
+                  "even at depth 0 (Eq. 1), and the base's line, held down where the rail lifts "
+                  "between the axles, fits the record better",)
     nan = float("nan")
     f = Finding(cause, reported, se, base.rms_mm, ext.rms_mm,
                 delta_bic(ctx.z_mm - base.prediction_mm, ctx.z_mm - ext.prediction_mm,
