@@ -1,7 +1,8 @@
 """The benchmark scripts run (their figures go to the README, not into assertions)."""
 from unittest import mock
 
-from trackid import bench, diagnose
+from trackid import bench
+from trackid.diagnose import fitting
 
 
 def test_fit_benchmark_runs_and_agrees_with_scipy(capsys):
@@ -18,7 +19,7 @@ def test_fit_benchmark_runs_and_agrees_with_scipy(capsys):
 def test_diagnose_benchmark_runs_against_all_samples(capsys):
     # 3 vehicles, 12 axles: more than COARSE_AXLES patched down to 8, so the
     # spread bogies are used (on 5 vehicles and 16 this test took 183 s)
-    with mock.patch.object(diagnose, "COARSE_AXLES", 8):
+    with mock.patch.object(fitting, "COARSE_AXLES", 8):
         bench.bench_diagnose(vehicles=3)
     out = capsys.readouterr().out
     assert "ICE1-3: 12 axles" in out and "ratio all samples / spread bogies" in out

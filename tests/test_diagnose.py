@@ -15,9 +15,10 @@ import pytest
 
 from trackid import diagnose_cli
 from trackid.cli import format_fit
-from trackid.diagnose import (EXTENSIONS, MAX_QUIET_TO_DIFFERENCE_NOISE, SLEEPER_SPACING_M, Diagnosis,
-                              ExtensionFit, Finding, _bounded_loads, context_from_fit, diagnose, noise_warnings,
+from trackid.diagnose import (Diagnosis, EXTENSIONS, ExtensionFit, Finding, context_from_fit, diagnose,
                               explained_threshold_mm, format_diagnosis, is_candidate, verdict)
+from trackid.diagnose.context import MAX_QUIET_TO_DIFFERENCE_NOISE, noise_warnings
+from trackid.diagnose.models import SLEEPER_SPACING_M, _bounded_loads
 from trackid.hidden import SAMPLING_RATE_HZ, hidden_cause_record
 from trackid.identify import fit_record
 from trackid.passage import noise_level
@@ -305,7 +306,7 @@ def test_a_kept_void_support_is_the_one_its_parameters_give():
     # the void's support is kept per context for the finite differences that
     # step only its ringing; every parameter that moves it must be in the key
     from trackid import synth
-    from trackid.diagnose import VOID_SUPPORTS_KEPT, void_support
+    from trackid.diagnose.models import VOID_SUPPORTS_KEPT, void_support
     from trackid.trains import load_train
 
     train = load_train("RBDe560")
@@ -334,7 +335,7 @@ def test_a_steady_hum_is_the_sensors_not_the_track_grids(cause, seed):
     # 5 um of 60 Hz mains hum (the generator's is 2 um at 50 Hz): a ringing
     # with a long decay fits it as well as a track grid's, but it is there
     # before the train arrives; a real track grid ringing is still named
-    from trackid.diagnose import is_steady
+    from trackid.diagnose.verdict import is_steady
 
     record, train, _ = hidden_cause_record(cause, seed=seed)
     z = record.channels["deflection"] + 5e-6 * np.sin(2 * np.pi * 60.0 * record.time + 1.0)
@@ -357,7 +358,8 @@ def test_the_mains_hum_at_the_sleeper_passing_frequency_is_not_the_sleepers():
     # sleepers pass at 48 Hz, and the modulation takes up the generator's
     # 2 um of 50 Hz hum (0.24 noise levels, BIC -31): beyond the line that is
     # there before the train it explains nothing
-    from trackid.diagnose import beyond_steady_line_mm, explained_threshold_mm, is_steady
+    from trackid.diagnose import explained_threshold_mm
+    from trackid.diagnose.verdict import beyond_steady_line_mm, is_steady
 
     d, _ = diagnosed("clean", 50)
     sleepers = d.finding("discrete_supports")
@@ -377,7 +379,7 @@ def test_a_line_off_the_sleeper_passing_frequency_is_not_taken_from_the_sleepers
     # lies in the line's search window (its half-width about v/a), but the
     # modulation's packets take up a third of the RMS of a line 7 Hz off:
     # subtracting the line's whole RMS left 0.17 noise levels and no verdict
-    from trackid.diagnose import beyond_steady_line_mm, is_steady
+    from trackid.diagnose.verdict import beyond_steady_line_mm, is_steady
 
     d, _ = diagnosed("discrete_supports", 135)
     sleepers = d.finding("discrete_supports")
@@ -391,7 +393,8 @@ def test_a_line_off_the_sleeper_passing_frequency_is_not_taken_from_the_sleepers
 
 def test_a_line_is_taken_up_by_the_columns_at_its_own_frequency_only():
     from types import SimpleNamespace
-    from trackid.diagnose import Model, line_absorbed_mm
+    from trackid.diagnose import Model
+    from trackid.diagnose.fitting import line_absorbed_mm
 
     t = np.arange(2400) / 2400.0
     tone = lambda f: np.column_stack([np.cos(2 * np.pi * f * t), np.sin(2 * np.pi * f * t)])
@@ -412,7 +415,7 @@ def test_a_line_is_taken_up_by_the_columns_at_its_own_frequency_only():
 
 def test_a_steady_line_is_measured_in_the_quiet_samples():
     from types import SimpleNamespace
-    from trackid.diagnose import steady_line
+    from trackid.diagnose.fitting import steady_line
 
     rng = np.random.default_rng(3)
     t = np.arange(720) / 2400.0                      # a 0.3 s lead-in
@@ -520,7 +523,7 @@ def test_quiet_samples_that_are_not_quiet_are_warned_of():
 
 
 def test_a_step_is_named_only_where_the_zero_line_moves_across_the_train():
-    from trackid.diagnose import step_confirmed
+    from trackid.diagnose.verdict import step_confirmed
 
     def step(change_mm, se_mm, step_mm=0.02, drift_mm=0.03):
         return _finding("zero_line_step", -500.0, 0.5, parameters={"step_mm": step_mm},
@@ -542,7 +545,7 @@ def test_a_step_is_named_only_where_the_zero_line_moves_across_the_train():
 
 
 def test_the_zero_line_slopes_on_either_side_tell_a_step_from_a_drift():
-    from trackid.diagnose import sides_show, step_confirmed
+    from trackid.diagnose.verdict import sides_show, step_confirmed
 
     def step(slopes_um_s, se_um_s, drift_mm=0.0212):
         sides = {f"slope_{k}_mm_s": s * 1e-3 for k, s in zip(("before", "after"), slopes_um_s)}
@@ -568,7 +571,7 @@ def test_the_sides_of_the_train_name_a_step_the_drift_fits_as_well_and_refuse_a_
     # (+31.8 um) as well as the step (+33.1 um against +32.4 um); dev drift
     # seed 17 (a 5.3 s period): a step of -8.5 um matches the change and the
     # drift's fit predicts -16.4 um. Without the slopes, both went the wrong way
-    from trackid.diagnose import sides_show, step_confirmed
+    from trackid.diagnose.verdict import sides_show, step_confirmed
 
     record, train, truth = hidden_cause_record(cause, seed=seed)
     d = diagnose(fit_record(record, train), causes=("zero_line_step", "baseline_drift"), holdout=False)
@@ -598,7 +601,7 @@ def test_the_zero_line_slopes_are_read_before_and_after_the_train():
 
 
 def test_the_step_scan_is_the_least_squares_step_at_every_split():
-    from trackid.diagnose import step_scan
+    from trackid.diagnose.models import step_scan
 
     rng = np.random.default_rng(5)
     r = rng.normal(0.0, 0.3, 60) + np.where(np.arange(60) > 40, 1.5, 0.0)
@@ -614,8 +617,9 @@ def test_the_step_search_finds_a_step_under_an_axle():
     # step seed 523: the step falls 8 ms after the first axle's passage; the
     # search of session 30 (every 50th split and the offset-only scan's best)
     # put it 45 ms early, and the record less it showed an acceleration
-    from trackid.diagnose import (BASE, _linear_system, fit_model, orthonormal_columns,
-                                  passage_time, step_cost, step_scan)
+    from trackid.diagnose import BASE, fit_model
+    from trackid.diagnose.models import (_linear_system, orthonormal_columns, passage_time, step_cost,
+                                         step_scan)
 
     record, train, truth = hidden_cause_record("zero_line_step", seed=523)
     fit = fit_record(record, train)
@@ -636,7 +640,7 @@ def test_the_step_search_finds_a_step_under_an_axle():
 
 
 def test_the_zero_line_change_is_read_before_and_after_the_train():
-    from trackid.diagnose import zero_line_change
+    from trackid.passage import zero_line_change
 
     rng = np.random.default_rng(2)
     n = 3000
@@ -836,7 +840,7 @@ def test_the_ballast_s_damping_is_measured_on_the_smeared_track():
 
 
 def test_the_refined_starts_include_the_best_of_each_start_of_L():
-    from trackid.diagnose import polished_starts
+    from trackid.diagnose.fitting import polished_starts
     # costs of six grid points at three starts of L
     cost, L = [5.0, 1.0, 2.0, 3.0, 0.5, 4.0], [0.7, 2.5, 2.5, 0.7, 2.5, 0.9]
     assert list(polished_starts(cost, L, 4)) == [4, 3, 5, 1]
@@ -1009,7 +1013,9 @@ def test_a_longer_train_changes_only_the_train():
 
 
 def test_a_void_fit_that_touches_the_bottom_by_a_hair_gives_a_lower_bound():
-    from trackid.diagnose import BASE, BASE_PARAMS, EXTENSIONS, _void_reach, context_from_fit, fit_model
+    from trackid.diagnose import BASE, EXTENSIONS, context_from_fit, fit_model
+    from trackid.diagnose.diagnosis import _void_reach
+    from trackid.diagnose.models import BASE_PARAMS
     # seed 24: 3.8 mm under 1.3 m at 40 m/s; one step from 2.3 mm the fit
     # closes the gap at 2.30 mm, 0.2 % below the RMS of the gap left open
     # (until session 15 the full refinement ended there, at 2.27 mm; since the
@@ -1276,7 +1282,8 @@ def test_the_table_counts_a_ballast_record_by_the_larger_of_its_two_effects():
 
 
 def test_a_long_train_picks_its_starts_on_spread_bogies():
-    from trackid.diagnose import _bogie_index, context_from_fit, spread_bogies
+    from trackid.diagnose import context_from_fit
+    from trackid.diagnose.context import _bogie_index, spread_bogies
     rec, train, _ = hidden_cause_record("clean", seed=300, noise=QUIET, sizes={"vehicles": 5})
     ctx = context_from_fit(fit_record(rec, train))
     loads = np.full(ctx.offsets_m.size, 80.0)

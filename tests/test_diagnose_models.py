@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from trackid import elastic
-from trackid.diagnose import damped_columns, elastic_columns, void_columns
+from trackid.diagnose.lines import damped_columns, elastic_columns, void_columns
 from trackid.dynamics import OneBeamTrack, void_zone
 from trackid.dynamics.discrete import (DISCRETE_TRACK_PARAMETERS, DiscreteSupportTrack,
                                        StiffeningFoundationTrack, sleeper_forces_static)
@@ -182,14 +182,14 @@ def whole_train_relative_m(n_axles=56, spacing_m=6.5, speed_m_s=30.0, rate_hz=12
 def test_the_support_change_of_a_long_train_needs_only_the_axles_near_the_zone(kind, monkeypatch):
     # 56 axles: each sample gathers the few within REACH * L of the zone; with
     # every axle gathered (REACH infinite) the columns are the same
-    import trackid.diagnose as diagnose
-    from trackid.diagnose import bilinear_support_columns
+    import trackid.diagnose.lines as lines_module
+    from trackid.diagnose.lines import bilinear_support_columns
     rel = whole_train_relative_m()
     loads = np.random.default_rng(3).uniform(60.0, 110.0, rel.shape[1])
     kw = (dict(depth_m=1.5e-3, start_m=-1.2, end_m=1.6) if kind == "void"
           else dict(depth_m=0.4e-3, start_m=-2.5, end_m=2.5, below=0.0, above=1.5, spacing_m=0.25))
     near = bilinear_support_columns(rel, 0.75, EI, loads_kN=loads, **kw)
-    monkeypatch.setattr(diagnose, "REACH", np.inf)
+    monkeypatch.setattr(lines_module, "REACH", np.inf)
     every = bilinear_support_columns(rel, 0.75, EI, loads_kN=loads, **kw)
     for ours, dense in zip(near, every):
         assert np.abs(ours - dense).max() < 1e-12 * np.abs(dense).max()
@@ -197,12 +197,12 @@ def test_the_support_change_of_a_long_train_needs_only_the_axles_near_the_zone(k
 
 
 def test_the_elastic_and_the_damped_lines_drop_only_what_lies_beyond_their_reach(monkeypatch):
-    import trackid.diagnose as diagnose
+    import trackid.diagnose.lines as lines_module
     rel = whole_train_relative_m()
     lines = lambda: (elastic_columns(rel, 0.75, EI), damped_columns(rel, 0.75, EI, 30.0, 0.4e6))
     near = lines()
     assert all(np.count_nonzero(c) < 0.2 * c.size for c in near)        # most of the train is far
-    monkeypatch.setattr(diagnose, "REACH", np.inf)
+    monkeypatch.setattr(lines_module, "REACH", np.inf)
     for ours, dense in zip(near, lines()):
         assert np.abs(ours - dense).max() < 1e-13 * np.abs(dense).max()
 
@@ -211,7 +211,7 @@ def test_the_elastic_and_the_damped_lines_drop_only_what_lies_beyond_their_reach
 def test_the_ringing_of_a_long_train_is_the_sum_over_every_axle(frequency_hz, decay_s):
     # the recursion over the sorted passing times against the packets of all
     # 56 axles at every sample, the axles out of order, samples at a passing
-    from trackid.diagnose import ringing_columns
+    from trackid.diagnose.lines import ringing_columns
     passing = 6.5 * np.arange(56) / 30.0
     order = np.random.default_rng(2).permutation(passing.size)
     t = np.sort(np.r_[passing[:3], np.arange(-1.0, passing[-1] + 1.0, 1 / 1200.0)])
@@ -225,7 +225,7 @@ def test_the_ringing_of_a_long_train_is_the_sum_over_every_axle(frequency_hz, de
 def test_the_lines_summed_at_the_zones_points_and_axles_are_those_of_the_shape_function(L_m):
     # axles on both sides of the points, among them, on one, and one 1000 L
     # off (as bilinear_support_columns places the axles it does not gather)
-    from trackid.diagnose import line_sums_at_axles, line_sums_at_points
+    from trackid.diagnose.lines import line_sums_at_axles, line_sums_at_points
     from trackid.elastic import shape_function
     rng = np.random.default_rng(1)
     points = np.linspace(-2.2, 2.3, 30)
@@ -242,7 +242,7 @@ def test_the_lines_summed_at_the_zones_points_and_axles_are_those_of_the_shape_f
 
 
 def test_the_support_is_solved_once_per_set_of_contact_states():
-    from trackid.diagnose import _support_apply, _support_inverse
+    from trackid.diagnose.lines import _support_apply, _support_inverse
     rng = np.random.default_rng(5)
     n, nv = 300, 12
     gvv = 0.05 * rng.random((nv, nv))
@@ -262,7 +262,7 @@ def test_the_contact_states_end_where_they_end_from_any_start(kind):
     # the support law is monotone: the active set started from the last
     # solve's states, or from states far from the solution, ends at the
     # same ones, and the columns are the same to the last bit
-    from trackid.diagnose import bilinear_support_columns
+    from trackid.diagnose.lines import bilinear_support_columns
     rel = whole_train_relative_m(n_axles=8)
     loads = np.random.default_rng(4).uniform(60.0, 110.0, rel.shape[1])
     kw = (dict(depth_m=1.5e-3, start_m=-1.2, end_m=1.6) if kind == "void"

@@ -186,6 +186,7 @@ def bench_diagnose(repeat=1, vehicles=14):
     from unittest import mock
 
     from . import diagnose as diag
+    from .diagnose import fitting
     from .hidden import hidden_cause_record
     from .identify import fit_record
 
@@ -193,7 +194,7 @@ def bench_diagnose(repeat=1, vehicles=14):
     fit = fit_record(record, train)
     n = diag.context_from_fit(fit).n
     t_spread, d = best_of(lambda: diag.diagnose(fit), repeat)
-    with mock.patch.object(diag, "COARSE_AXLES", np.inf):
+    with mock.patch.object(fitting, "COARSE_AXLES", np.inf):
         t_all, every = best_of(lambda: diag.diagnose(fit), repeat)
     depth = lambda x: x.finding("void_zone").parameters["z_void_mm"]
     rms = [(f.rms_after_mm, every.finding(f.cause).rms_after_mm) for f in d.findings]
@@ -220,17 +221,20 @@ def bench_void_support(repeat=1, cause="hanging_sleepers", seed=517):
     from unittest import mock
 
     from . import diagnose as diag
+    from .diagnose import lines, models
     from .hidden import hidden_cause_record
     from .identify import fit_record
 
     record, train, _ = hidden_cause_record(cause, seed=seed)
     fit = fit_record(record, train)
-    warm = diag.bilinear_support_columns
+    warm = lines.bilinear_support_columns
+    cold = lambda *a, states=None, **kw: warm(*a, **kw)
     runs = {"diagnose": best_of(lambda: diag.diagnose(fit), repeat)}
-    with mock.patch.object(diag, "bilinear_support_columns",
-                           lambda *a, states=None, **kw: warm(*a, **kw)):
+    # the void's support is solved in lines, the stiffening's in models: both start cold
+    with mock.patch.object(lines, "bilinear_support_columns", cold), \
+            mock.patch.object(models, "bilinear_support_columns", cold):
         runs["active sets started cold (baseline)"] = best_of(lambda: diag.diagnose(fit), repeat)
-        with mock.patch.object(diag, "VOID_SUPPORTS_KEPT", 0):
+        with mock.patch.object(models, "VOID_SUPPORTS_KEPT", 0):
             runs["and no void support kept (baseline)"] = best_of(lambda: diag.diagnose(fit), repeat)
     # the findings, every figure but the times
     findings = [[json.dumps({k: v for k, v in f.to_dict().items() if k != "seconds"}, default=str)
@@ -254,7 +258,8 @@ def bench_designs(repeat=5, speed_m_s=30.0, rate_hz=2400.0):
     column against the SVD of the design."""
     from unittest import mock
 
-    from . import diagnose as diag
+    from .diagnose import lines as diag
+    from .diagnose.models import _linear
     from .elastic import shape_function
 
     offsets = twelve_vehicle_train().axle_positions_m
@@ -287,7 +292,7 @@ def bench_designs(repeat=5, speed_m_s=30.0, rate_hz=2400.0):
     cases = [("ringing (recursion / packets within reach)", ringing, every_packet),
              ("void zone's lines (sums / shape function)", lines, every_line),
              ("damped line (within reach / every sample)", damped, every_damped),
-             ("loads (normal equations / SVD)", lambda: diag._linear(A, b),
+             ("loads (normal equations / SVD)", lambda: _linear(A, b),
               lambda: np.linalg.lstsq(A, b, rcond=None)[0])]
     rows = [("record", f"{offsets.size} axles at {speed_m_s:g} m/s, {t.size} samples at {rate_hz:g} Hz")]
     for label, ours, baseline in cases:

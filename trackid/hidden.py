@@ -14,7 +14,7 @@ gives it as ``background_damping_MN_s_per_m2``) unless the hidden cause is
 ``foundation_damping``. At that stiffness 5 um of noise shows it without
 naming it: the damping's fit finds it within two standard errors in 167 of
 200 clean records (README), but it explains less than the damping's
-threshold there and lies below ``trackid.diagnose.DAMPING_NAMED_ABOVE``; a
+threshold there and lies below ``trackid.diagnose.models.DAMPING_NAMED_ABOVE``; a
 softer track, L = 1.1 m, has it named. The causes:
 
 ``foundation_damping``
@@ -97,7 +97,7 @@ up all but 0-5.5 of them. The ranges are kept
 as they are met on track rather than narrowed to the detectable part; the
 table counts these records as misses where they are not named. (A damping
 is also named below its threshold where its fitted value is clear,
-``trackid.diagnose.DAMPING_NAMED_ABOVE``: all 4 at 5 um, 15 of the 18 at
+``trackid.diagnose.models.DAMPING_NAMED_ABOVE``: all 4 at 5 um, 15 of the 18 at
 15 um.)
 
 The forward model is integrated by default at ``dt = 4e-4 s`` (over 30 steps

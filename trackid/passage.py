@@ -505,7 +505,7 @@ def train_line(s_m, offsets_m, L_m, reach=NEGLIGIBLE_DECAY_LENGTHS):
     is below e^-32 of its peak): with every axle evaluated at every sample, a
     whole train's 56 axles over its 30 000 samples cost each speed of the
     template's grid 38 ms, about 40 times as much. (A mask over the dense
-    grid, as :func:`trackid.diagnose.where_near` makes, costs 4 times as much
+    grid, as :func:`trackid.diagnose.lines.where_near` makes, costs 4 times as much
     as these slices, which the sorted positions allow.)
 
     Parameters
