@@ -92,25 +92,11 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
     Diagnosis
     """
     t_start = time.perf_counter()
-    ctx = read = context_from_fit(fit, channel=channel)
-    base = as_read = fit_model(BASE, ctx)
-    found, fits, early = {}, {}, {}
+    read = context_from_fit(fit, channel=channel)
+    as_read = fit_model(BASE, read)
+    ctx, base, found, fits, early = read, as_read, {}, {}, {}
     if "zero_line_step" in causes:
-        t0 = time.perf_counter()
-        ext = fits["zero_line_step"] = fit_model(EXTENSIONS["zero_line_step"], ctx,
-                                                 base_theta=base.theta[:3], fits={"eq10": base})
-        drift = None
-        if "baseline_drift" in causes:     # kept for the drift's finding unless the step is fitted out
-            t1 = time.perf_counter()
-            drift = fit_model(EXTENSIONS["baseline_drift"], ctx, base_theta=base.theta[:3])
-            early["baseline_drift"] = (drift, time.perf_counter() - t1)
-        found["zero_line_step"] = step_finding(ctx, base, ext, drift, time.perf_counter() - t0)
-        if progress:
-            progress(f"zero_line_step: rms {ext.rms_mm:.4f} mm, dBIC "
-                     f"{found['zero_line_step'].delta_bic:+.1f} ({time.perf_counter() - t0:.1f} s)")
-        if is_candidate(found["zero_line_step"], ctx.noise_mm):
-            ctx, early = corrected_for_step(ctx, ext), {}
-            base = fit_model(BASE, ctx)
+        ctx, base, early = _step_first(read, as_read, causes, found, fits, progress)
     fits["eq10"] = base
 
     def record(cause, ext, seconds):
@@ -130,6 +116,51 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
         if progress:
             progress(f"{cause}: rms {found[cause].rms_after_mm:.4f} mm, "
                      f"dBIC {found[cause].delta_bic:+.1f} ({time.perf_counter() - t0:.1f} s)")
+    _ripple_and_ringing_told_apart(ctx, found, fits)
+    findings = [found[c] for c in causes]
+    if holdout:
+        findings = _with_holdout(findings, ctx, base, read, as_read, fits, progress)
+    out = Diagnosis(fit.record, fit.channel_fit(channel).name, base, tuple(findings),
+                    verdict(findings, ctx.noise_mm, base.rms_mm), ctx.noise_mm, ctx, fits,
+                    residual_analysis(ctx, base), time.perf_counter() - t_start,
+                    base_as_read=None if base is as_read else as_read,
+                    warnings=tuple(f"trackid fit: {w}" for w in fit.warnings) + noise_warnings(read))
+    # the kept supports serve the fits: a diagnosis does not carry them (23 MB on 56 axles)
+    for c in (read, ctx):
+        c.void_supports.clear()
+        c.contact_states.clear()
+    return out
+
+
+def _step_first(ctx, base, causes, found, fits, progress):
+    """Fit the zero line's step (and the drift, which it must beat) before
+    the other extensions; where the step is a candidate, the record less the
+    step and its base fit are what they are fitted to. Returns the context,
+    the base fit and the fits made early for the others (``{cause: (fit,
+    seconds)}``); the step's finding and fit go into ``found`` and ``fits``."""
+    t0 = time.perf_counter()
+    ext = fits["zero_line_step"] = fit_model(EXTENSIONS["zero_line_step"], ctx,
+                                             base_theta=base.theta[:3], fits={"eq10": base})
+    drift, early = None, {}
+    if "baseline_drift" in causes:     # kept for the drift's finding unless the step is fitted out
+        t1 = time.perf_counter()
+        drift = fit_model(EXTENSIONS["baseline_drift"], ctx, base_theta=base.theta[:3])
+        early["baseline_drift"] = (drift, time.perf_counter() - t1)
+    found["zero_line_step"] = step_finding(ctx, base, ext, drift, time.perf_counter() - t0)
+    if progress:
+        progress(f"zero_line_step: rms {ext.rms_mm:.4f} mm, dBIC "
+                 f"{found['zero_line_step'].delta_bic:+.1f} ({time.perf_counter() - t0:.1f} s)")
+    if is_candidate(found["zero_line_step"], ctx.noise_mm):
+        ctx = corrected_for_step(ctx, ext)
+        return ctx, fit_model(BASE, ctx), {}
+    return ctx, base, early
+
+
+def _ripple_and_ringing_told_apart(ctx, found, fits):
+    """Where the ringing sits at the sleeper-passing frequency, the ripple's
+    load scaling (:func:`load_scaling_delta_bic`); each of the two counted
+    beyond the steady line the record shows before the train
+    (:func:`with_steady_line`). Replaces their findings in ``found``."""
     sleepers, ringing = found.get("discrete_supports"), found.get("track_grid_resonance")
     if None not in (sleepers, ringing) and at_sleeper_passing(ringing, sleepers):
         t0 = time.perf_counter()
@@ -148,33 +179,29 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
         found["discrete_supports"] = with_steady_line(
             ctx, found["discrete_supports"], fits["discrete_supports"],
             th["speed_m_s"] / th["spacing_m"], spectral_half_width_hz(th["L_m"] / th["speed_m_s"]))
-    findings = [found[c] for c in causes]
-    # held-out axles only for the candidates: the others cannot win the verdict
+
+
+def _with_holdout(findings, ctx, base, read, as_read, fits, progress):
+    """The findings with their RMS on held-out bogies (:func:`holdout_rms`),
+    measured for the candidates only: the others cannot win the verdict. The
+    step is held out against the record as read (``read``, ``as_read``)."""
     candidates = [i for i, f in enumerate(findings) if is_candidate(f, ctx.noise_mm)]
-    if holdout and candidates:
-        if progress:
-            progress(f"held-out bogies for {', '.join(findings[i].cause for i in candidates)}")
-        ho_base = holdout_rms(BASE, ctx, base)
-        for i in candidates:
-            f = findings[i]
-            t0 = time.perf_counter()
-            if f.cause == "zero_line_step":      # the step against the record as read
-                before = holdout_rms(BASE, read, as_read)
-                ho = holdout_rms(EXTENSIONS[f.cause], read, fits[f.cause])
-            else:
-                before, ho = ho_base, holdout_rms(EXTENSIONS[f.cause], ctx, fits[f.cause])
-            findings[i] = replace(f, holdout_rms_before_mm=before, holdout_rms_after_mm=ho,
-                                  seconds=f.seconds + time.perf_counter() - t0)
-    out = Diagnosis(fit.record, fit.channel_fit(channel).name, base, tuple(findings),
-                    verdict(findings, ctx.noise_mm, base.rms_mm), ctx.noise_mm, ctx, fits,
-                    residual_analysis(ctx, base), time.perf_counter() - t_start,
-                    base_as_read=None if base is as_read else as_read,
-                    warnings=tuple(f"trackid fit: {w}" for w in fit.warnings) + noise_warnings(read))
-    # the kept supports serve the fits: a diagnosis does not carry them (23 MB on 56 axles)
-    for c in (read, ctx):
-        c.void_supports.clear()
-        c.contact_states.clear()
-    return out
+    if not candidates:
+        return findings
+    if progress:
+        progress(f"held-out bogies for {', '.join(findings[i].cause for i in candidates)}")
+    findings, ho_base = list(findings), holdout_rms(BASE, ctx, base)
+    for i in candidates:
+        f = findings[i]
+        t0 = time.perf_counter()
+        if f.cause == "zero_line_step":
+            before = holdout_rms(BASE, read, as_read)
+            ho = holdout_rms(EXTENSIONS[f.cause], read, fits[f.cause])
+        else:
+            before, ho = ho_base, holdout_rms(EXTENSIONS[f.cause], ctx, fits[f.cause])
+        findings[i] = replace(f, holdout_rms_before_mm=before, holdout_rms_after_mm=ho,
+                              seconds=f.seconds + time.perf_counter() - t0)
+    return findings
 
 
 def new_finding(ctx, base, cause, ext, seconds):
