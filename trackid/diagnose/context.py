@@ -19,7 +19,6 @@ ANALYSIS_MARGIN_M = 3.0
 ANALYSIS_SPACING_M = 0.02
 
 
-
 @dataclass(frozen=True, eq=False)
 class Context:
     """The record as the models see it: the analysis samples and the base kinematics.

@@ -383,7 +383,6 @@ def spectral_half_width_hz(decay_s):
     return 1.0 / (2.0 * np.pi * decay_s)
 
 
-
 def format_diagnosis(d):
     """The findings as a table for the terminal."""
     lines = [f"record   {d.record}  [channel {d.channel}]",

@@ -24,7 +24,6 @@ from .models import BASE_PARAMS, variable_projection
 COARSE_AXLES = 16
 
 
-
 @dataclass(frozen=True)
 class ExtensionFit:
     """A model fitted to a record.

@@ -25,7 +25,6 @@ from ..params import TRACK_PARAMETERS
 MASS_PER_LENGTH = TRACK_PARAMETERS["paper-table1"]["mass_per_length"]
 
 
-
 def where_near(x, reach, f, *args):
     """``f(x, *args)`` where ``|x| < reach``, 0 elsewhere, without evaluating ``f`` there.
 

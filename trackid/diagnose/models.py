@@ -62,7 +62,6 @@ MIN_EXPLAINED_STIFFENING = 0.15
 STIFFENING_ZONE_M = 2.5
 
 
-
 @dataclass(frozen=True)
 class Model:
     """An elastic-line model: nonlinear parameters theta, linear loads and coefficients.

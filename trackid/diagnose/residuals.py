@@ -4,6 +4,7 @@ import numpy as np
 from .lines import elastic_columns
 from .models import BASE_PARAMS, uniform_time_grid
 
+
 def residual_analysis(ctx, base):
     """The base fit's misfit, summarised the ways the causes show up.
 

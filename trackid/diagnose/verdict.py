@@ -52,7 +52,6 @@ SIDES_CHI2 = 9.21
 UNEXPLAINED_NOISE_LEVELS = 1.0
 
 
-
 @dataclass(frozen=True)
 class Finding:
     """One extension's gain over the base model."""
