@@ -211,8 +211,9 @@ def new_finding(ctx, base, cause, ext, seconds):
     se = _reported_se(ctx, model, ext)
     if cause == "void_zone" and ext.rms_mm > base.rms_mm:
         # in 1244 of the 2860 diagnoses logged in sessions 34-35, most of them without a void
+        shortest = model.bounds[model.params.index("length_m")][0]
         notes += (f"fits worse than no void (rms {ext.rms_mm:.4f} against {base.rms_mm:.4f} mm): "
-                  f"its zone, {EXTENSIONS[cause].bounds[1][0]:g} m long at least, carries no tension "
+                  f"its zone, {shortest:g} m long at least, carries no tension "
                   "even at depth 0 (Eq. 1), and the base's line, held down where the rail lifts "
                   "between the axles, fits the record better",)
     nan = float("nan")
