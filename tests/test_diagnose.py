@@ -27,7 +27,7 @@ from trackid.record import RecordError
 #: Hidden cause, seed, the parameter compared and its relative tolerance.
 CASES = [
     ("speed_change", 1, "acceleration_m_s2", "acceleration_m_s2", 0.05),
-    ("baseline_drift", 1, "drift_P1_mm", "drift_across_passage_mm", 0.35),
+    ("baseline_drift", 1, "drift_across_passage_mm", "drift_across_passage_mm", 0.35),
     ("foundation_damping", 1, "damping_MN_s_per_m2", "damping_MN_s_per_m2", 0.15),
     ("sensor_base_motion", 1, "ground_mm_per_100kN", "ground_mm_per_100kN", 0.5),
     # seed 1 hides a ripple below the noise (verdict none); see the README table
@@ -51,8 +51,7 @@ def test_hidden_cause_is_named_and_its_parameter_found(cause, seed, name, truth_
     d, truth = diagnosed(cause, seed)
     assert d.verdict == cause, [(f.cause, f.delta_bic, f.explained_mm) for f in d.findings]
     assert not any(n.startswith("fits worse than no void") for n in d.finding(cause).notes)
-    found = d.finding(cause).parameters[name] * (2.0 if name == "drift_P1_mm" else 1.0)
-    assert found == pytest.approx(truth[truth_name], rel=tol)
+    assert d.finding(cause).parameters[name] == pytest.approx(truth[truth_name], rel=tol)
 
 
 def test_clean_record_has_no_cause():
@@ -402,8 +401,8 @@ def test_a_line_is_taken_up_by_the_columns_at_its_own_frequency_only():
     model = Model("tone", ("frequency_hz",), None, ((15.0, 200.0),), lambda ctx, th, loads: (
         basin, np.hstack([np.ones((t.size, 1)), tone(th["frequency_hz"])]), None))
     ctx = SimpleNamespace(t_s=t, n=t.size, active=np.ones(1, bool))
-    fitted = SimpleNamespace(theta=np.array([0.7, 0.0, 30.0, 40.0]), loads_kN=np.ones(1))
-    taken = lambda f, se: line_absorbed_mm(model, ctx, fitted, {
+    fitted = SimpleNamespace(model=model, theta=np.array([0.7, 0.0, 30.0, 40.0]), loads_kN=np.ones(1))
+    taken = lambda f, se: line_absorbed_mm(ctx, fitted, {
         "frequency_hz": f, "amplitude_mm": 0.002, "frequency_se_hz": se})
     # a whole number of periods: the tone's own columns take up its RMS, A / sqrt 2
     assert taken(40.0, 0.0) == pytest.approx(0.002 / np.sqrt(2), rel=1e-3)
@@ -585,6 +584,31 @@ def test_the_sides_of_the_train_name_a_step_the_drift_fits_as_well_and_refuse_a_
         assert d.verdict != "zero_line_step" and "keeps moving" in step.notes[-1]
 
 
+def test_the_drifts_order_grows_with_the_passage_and_the_bic_chooses_it():
+    from types import SimpleNamespace
+    from trackid.diagnose.models import _legendre, drift_across_weights, drift_orders
+
+    orders = lambda span: [len(m.coefficients) for m in drift_orders(SimpleNamespace(span_s=span))]
+    assert orders((0.5, 2.4)) == [2] and orders((0.8, 6.4)) == [2, 3, 4, 5]
+    # P1, P2 held beyond 1.5 from the passage's middle, the higher ones beyond 1
+    x = np.array([-2.0, -1.0, 0.3, 1.0, 1.2, 2.0])
+    P = _legendre(x, 4)
+    assert np.allclose(P[:, :2], [[-1.5, 2.875], [-1, 1], [0.3, -0.365], [1, 1], [1.2, 1.66], [1.5, 2.875]])
+    assert np.allclose(P[[1, 3, 4, 5], 2:], [[-1, 1], [1, 1], [1, 1], [1, 1]])
+    assert np.allclose(drift_across_weights(4), [2, 0, 2, 0])
+    # whole train (Re 460 with its coaches, 5.6 s from the first axle to the
+    # last) on a drift of 4.1 s period: P1 and P2 took -4.5 um of the
+    # -25.8 um across the passage (explaining 0.22 noise levels), P1 to P5 the
+    # BIC chose -23.3 um (1.26)
+    record, train, truth = hidden_cause_record("baseline_drift", seed=507, sizes={"vehicles": 99})
+    d = diagnose(fit_record(record, train), causes=("baseline_drift", "zero_line_step"), holdout=False)
+    drift = d.finding("baseline_drift")
+    assert d.verdict == "baseline_drift" and drift.n_params >= 4
+    assert d.fits["baseline_drift"].model.coefficients[-1] == f"drift_P{drift.n_params}_mm"
+    assert drift.parameters["drift_across_passage_mm"] == pytest.approx(
+        truth["drift_across_passage_mm"], rel=0.15)
+
+
 def test_the_zero_line_slopes_are_read_before_and_after_the_train():
     from trackid.passage import zero_line_slopes
 
@@ -754,7 +778,7 @@ def test_a_long_hanging_zone_rings_below_the_track_grids_band(monkeypatch):
     assert truth["sleepers_hanging"] == 5 and d.verdict == "void_zone"
     assert void.parameters["frequency_hz"] < 15.0 and void.delta_bic < damping.delta_bic - 100
     model = EXTENSIONS["void_zone"]
-    assert d.fits["void_zone"].bounds == model.alternative_bounds
+    assert d.fits["void_zone"].model.bounds == model.alternative_bounds
     monkeypatch.setitem(EXTENSIONS, "void_zone", replace(model, alternative_bounds=None))
     assert diagnose(fit, holdout=False).verdict == "foundation_damping"
 
@@ -779,7 +803,7 @@ def test_the_voids_ringing_is_fitted_within_and_below_the_track_grids_band_and_t
     kept = fit_model(model, d.context, base_theta=d.base.theta[:3], fits=fits)
     assert abs(each[0].rms_mm - each[1].rms_mm) > 0.01 * kept.rms_mm      # two minima apart
     assert kept.rms_mm == min(f.rms_mm for f in each)
-    assert kept.bounds == min(each, key=lambda f: f.rms_mm).bounds
+    assert kept.model.bounds == min(each, key=lambda f: f.rms_mm).model.bounds
 
 
 def test_a_track_grid_struck_by_a_dipped_joint_is_named_at_its_frequency():
@@ -1220,11 +1244,12 @@ def test_the_table_counts_each_cause_against_its_own_threshold():
                   {"stiffening_ratio": 1.1}, {"stiffening_ratio": 1.0}, {"stiffening_ratio": 0.04}),
              case("nonlinear_foundation", "none", 0.1), case("nonlinear_foundation", "void_zone", 0.5),
              case("clean", "none", 0.0),
-             # the drift is reported as P1, half the change across the passage (SE too)
+             # the drift by its change across the passage, reported with its SE
+             # (logs before session 38 have P1 of P1, P2: the change is 2 P1)
              case("baseline_drift", "baseline_drift", 1.0, {"drift_P1_mm": 0.011},
                   {"drift_across_passage_mm": 0.02}, {"drift_P1_mm": 0.0006}),
-             case("baseline_drift", "baseline_drift", 1.0, {"drift_P1_mm": 0.011},
-                  {"drift_across_passage_mm": 0.02}, {"drift_P1_mm": 0.0004}),
+             case("baseline_drift", "baseline_drift", 1.0, {"drift_across_passage_mm": 0.022},
+                  {"drift_across_passage_mm": 0.02}, {"drift_across_passage_mm": 0.0008}),
              # hanging sleepers are to be named void_zone, the gap its depth
              case("hanging_sleepers", "void_zone", 1.0, {"z_void_mm": 1.8}, {"z_void_mm": 2.0},
                   {"z_void_mm": 0.05}),

@@ -38,12 +38,15 @@ MAIN_PARAMETER = {
     "nonlinear_foundation": ("stiffening_ratio", "stiffening_ratio", 1.0),
     "sensor_base_motion": ("ground_mm_per_100kN", "ground_mm_per_100kN", 1.0),
     "speed_change": ("acceleration_m_s2", "acceleration_m_s2", 1.0),
-    # Legendre P1 on [-1, 1] over the passage: the drift across it is 2 P1
-    "baseline_drift": ("drift_P1_mm", "drift_across_passage_mm", 2.0),
+    "baseline_drift": ("drift_across_passage_mm", "drift_across_passage_mm", 1.0),
     "discrete_supports": ("spacing_m", "spacing_m", 1.0),
     "track_grid_resonance": ("frequency_hz", "frequency_hz", 1.0),
     "zero_line_step": ("step_mm", "step_mm", 1.0),
 }
+#: A reported name that logs of earlier versions lack: (the name they have, scale).
+#: Before the drift's order grew with the passage (session 38) it was P1 and
+#: P2, whose change across the passage is 2 P1 (P2 is even).
+LOGGED_BEFORE = {"drift_across_passage_mm": ("drift_P1_mm", 2.0)}
 
 
 def run_case(cause, seed, noise, sizes=None):
@@ -128,6 +131,8 @@ def main_parameter(case):
     if spec is None or case["verdict"] != want or is_lower_bound(case):
         return None
     name, truth_name, scale = spec
+    if name not in case["found"] and name in LOGGED_BEFORE:
+        name, scale = LOGGED_BEFORE[name]
     se = case.get("found_se", {}).get(name)
     return (scale * case["found"][name], case["truth"][truth_name],
             float("nan") if se is None else scale * se)

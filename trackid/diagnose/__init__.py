@@ -20,7 +20,8 @@ The base model is Eq. (10) with one L for the passage, a constant offset
 ``context.ANALYSIS_MARGIN_M`` of an axle. The causes and their extensions:
 
 ======================  =====================================================
-``baseline_drift``      zero line + Legendre P1, P2 of time (2 coefficients)
+``baseline_drift``      zero line + Legendre P1 to P_n of time (n coefficients,
+                        2 to one per second of passage: the BIC chooses)
 ``zero_line_step``      zero line that jumps once, at a time searched over the
                         samples (2: time, height): a knock on the reference
                         beam; not in DESIGN.md's list, added because the drift

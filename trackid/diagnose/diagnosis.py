@@ -13,9 +13,9 @@ import numpy as np
 from ..identify import MAX_LOAD_TO_NOMINAL
 from ..passage import effective_fraction, lag1_correlation
 from .context import ANALYSIS_MARGIN_M, Context, context_from_fit, noise_warnings
-from .models import (BASE, BASE_PARAMS, EXTENSIONS, corrected_for_step, drift_change_mm,
-                     passage_time, passage_time_s, step_cost, variable_projection, void_centre_m)
-from .fitting import ExtensionFit, fit_model, holdout_rms
+from .models import (BASE, BASE_PARAMS, EXTENSIONS, corrected_for_step, drift_across_weights,
+                     drift_change_mm, passage_time, passage_time_s, step_cost, variable_projection, void_centre_m)
+from .fitting import ExtensionFit, coefficient_covariance, fit_model, holdout_rms
 from .verdict import (Finding, MIN_DELTA_BIC, at_sleeper_passing, change_matches_step, delta_bic,
                       explained_threshold_mm, is_candidate, is_unexplained, load_scaling_delta_bic,
                       named_by_value, outside_named_range, pressed_on_bounds, rms_beyond,
@@ -190,15 +190,15 @@ def _with_holdout(findings, ctx, base, read, as_read, fits, progress):
         return findings
     if progress:
         progress(f"held-out bogies for {', '.join(findings[i].cause for i in candidates)}")
-    findings, ho_base = list(findings), holdout_rms(BASE, ctx, base)
+    findings, ho_base = list(findings), holdout_rms(ctx, base)
     for i in candidates:
         f = findings[i]
         t0 = time.perf_counter()
         if f.cause == "zero_line_step":
-            before = holdout_rms(BASE, read, as_read)
-            ho = holdout_rms(EXTENSIONS[f.cause], read, fits[f.cause])
+            before = holdout_rms(read, as_read)
+            ho = holdout_rms(read, fits[f.cause])
         else:
-            before, ho = ho_base, holdout_rms(EXTENSIONS[f.cause], ctx, fits[f.cause])
+            before, ho = ho_base, holdout_rms(ctx, fits[f.cause])
         findings[i] = replace(f, holdout_rms_before_mm=before, holdout_rms_after_mm=ho,
                               seconds=f.seconds + time.perf_counter() - t0)
     return findings
@@ -206,7 +206,7 @@ def _with_holdout(findings, ctx, base, read, as_read, fits, progress):
 
 def new_finding(ctx, base, cause, ext, seconds):
     """The Finding of extension fit ``ext`` of ``cause`` against the base fit ``base``."""
-    model = EXTENSIONS[cause]
+    model = ext.model
     reported, notes = _reported(ctx, model, ext)
     se = _reported_se(ctx, model, ext)
     if cause == "void_zone" and ext.rms_mm > base.rms_mm:
@@ -269,7 +269,7 @@ def _compare_nested(ctx, outer, inner, fits, found, record):
     """
     t0 = time.perf_counter()
     o, i = fits[outer], fits[inner]
-    model = EXTENSIONS[inner]
+    model = i.model
     shared = dict(zip(BASE_PARAMS + EXTENSIONS[outer].params, o.theta))
     again = fit_model(model, ctx, theta0=[shared[k] for k in BASE_PARAMS + model.params])
     if again.rms_mm < i.rms_mm:
@@ -329,6 +329,9 @@ def _reported(ctx, model, ext):
                   "the cause: it names nothing",)
     if model.name == "zero_line_step":
         out["step_time_s"] = passage_time_s(ctx, out.pop("step_at"))
+    if model.name == "baseline_drift":
+        out["drift_across_passage_mm"] = float(drift_across_weights(len(model.coefficients))
+                                               @ ext.coefficients[1:])
     out["L_m"], out["speed_m_s"] = ext.parameters["L_m"], ext.parameters["speed_m_s"]
     return out, notes
 
@@ -345,6 +348,10 @@ def _reported_se(ctx, model, ext):
     if "frequency_hz" in out:
         out["frequency_hz"] = float(np.hypot(out["frequency_hz"],
                                              spectral_half_width_hz(ext.parameters["decay_s"])))
+    if model.name == "baseline_drift":
+        w = drift_across_weights(len(model.coefficients))
+        cov = coefficient_covariance(model, ctx, ext.theta, ext.loads_kN, ctx.z_mm - ext.prediction_mm)
+        out["drift_across_passage_mm"] = float(np.sqrt(max(w @ cov @ w, 0.0)))
     return out
 
 
@@ -396,7 +403,9 @@ def format_diagnosis(d):
     lines += ["", f"{'cause':<22} {'k':>2} {'rms after':>10} {'explained':>10} {'needs':>7} "
                   f"{'dBIC':>10} {'holdout':>16}  parameters"]
     for f in sorted(d.findings, key=lambda f: f.delta_bic):
-        par = ", ".join(f"{k}={v:.4g}" for k, v in f.parameters.items() if k != "L_m")
+        # the drift by its change across the passage, not its many Legendre coefficients
+        par = ", ".join(f"{k}={v:.4g}" for k, v in f.parameters.items()
+                        if k != "L_m" and not k.startswith("drift_P"))
         needs = ("value" if named_by_value(f, d.noise_mm)
                  else f"{explained_threshold_mm(f.cause, d.noise_mm):.4f}")
         lines.append(f"{f.cause:<22} {f.n_params:>2} {f.rms_after_mm:>10.4f} {f.explained_mm:>10.4f} "

@@ -45,9 +45,9 @@ class ExtensionFit:
         RMS residual [mm].
     n_params : int
         Parameters charged in the BIC beyond the base model's.
-    bounds : tuple of (lo, hi)
-        The bounds of the extra parameters it was fitted within (the model's
-        ``bounds`` or ``alternative_bounds``).
+    model : Model
+        The model fitted: within ``bounds`` or ``alternative_bounds`` (then
+        its ``bounds``), of the size its ``variants`` chose.
     """
 
     name: str
@@ -59,7 +59,7 @@ class ExtensionFit:
     n_params: int
     theta: np.ndarray = field(repr=False, default=None)
     coefficients: np.ndarray = field(repr=False, default=None)
-    bounds: tuple = field(repr=False, default=None)
+    model: object = field(repr=False, default=None)
 
 
 def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=60):
@@ -90,8 +90,12 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
     axles refines the starts that its grid picks on the samples of
     :func:`spread_bogies` only, and the best of them on all samples. A model
     with ``alternative_bounds`` is fitted from its grid within both regions,
-    the better kept; from ``theta0`` within ``bounds`` only.
+    the better kept; from ``theta0`` within ``bounds`` only. A model with
+    ``variants`` is fitted at the size :func:`chosen_variant` picks.
     """
+    if model.variants is not None and theta0 is None:
+        return fit_model(chosen_variant(model, ctx, base_theta), ctx, base_theta=base_theta,
+                         fits=fits, max_nfev=max_nfev)
     if model.alternative_bounds is not None and theta0 is None:
         fitted = [fit_model(replace(model, bounds=b, alternative_bounds=None), ctx,
                             base_theta=base_theta, fits=fits, max_nfev=max_nfev)
@@ -163,9 +167,31 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
     params["offset_mm"] = float(coef[0])
     se = dict(zip(names, se))
     if model.coefficients:
-        se.update(zip(model.coefficients, _coefficient_se(model, ctx, x, loads, r)))
+        cov = coefficient_covariance(model, ctx, x, loads, r)
+        se.update(zip(model.coefficients, np.sqrt(np.maximum(np.diag(cov), 0.0))))
     return ExtensionFit(model.name, params, se, loads, pred,
-                        float(np.sqrt(np.mean(r ** 2))), model.n_params, x, coef, model.bounds)
+                        float(np.sqrt(np.mean(r ** 2))), model.n_params, x, coef, model)
+
+
+def chosen_variant(model, ctx, base_theta=None):
+    """The variant of ``model`` (``Model.variants``) with the least BIC at
+    the base fit's shape ``base_theta`` (``trackid fit``'s without it) and
+    the variant's first start, its loads and coefficients solved.
+
+    BIC = n_eff ln(RSS) + k ln(n_eff), n_eff of the record's AR(1) noise
+    (:func:`trackid.diagnose.verdict.delta_bic`), k the variant's parameters.
+    """
+    variants = model.variants(ctx)
+    if len(variants) == 1:
+        return variants[0]
+    s = ctx.start
+    base = list(base_theta) if base_theta is not None else [s["L_m"], s["shift_s"], s["speed_m_s"]]
+    n_eff = ctx.n * effective_fraction(ctx.noise_rho)
+
+    def bic(m):
+        r = variable_projection(m, ctx, base + list(m.start(ctx, {})[0]), s["state_loads_kN"])[0]
+        return n_eff * np.log(max(float(r @ r), 1e-300)) + m.n_params * np.log(n_eff)
+    return min(variants, key=bic)
 
 
 def polished_starts(cost, L_m, n):
@@ -184,12 +210,13 @@ def polished_starts(cost, L_m, n):
     return (best + [i for i in order if i not in best])[:n]
 
 
-def _coefficient_se(model, ctx, theta, loads, r):
-    """Standard errors of the extra linear coefficients at the fitted shape ``theta``
+def coefficient_covariance(model, ctx, theta, loads, r):
+    """Covariance of the extra linear coefficients at the fitted shape ``theta``
     (the loads and coefficients as a linear least-squares fit, :func:`parameter_covariance`)."""
     A, E, _ = model.design(ctx, dict(zip(BASE_PARAMS + model.params, theta)), loads)
     X = np.hstack([A[:, ctx.active], E])
-    return np.sqrt(np.maximum(np.diag(parameter_covariance(X, r)), 0.0))[-len(model.coefficients):]
+    k = len(model.coefficients)
+    return parameter_covariance(X, r)[-k:, -k:]
 
 
 def parameter_covariance(jac, r):
@@ -250,7 +277,7 @@ def steady_line(ctx, frequency_hz, half_width_hz):
             "frequency_se_hz": float(np.sqrt(6.0) * se / (2 * np.pi * amp * np.ptp(t)))}
 
 
-def line_absorbed_mm(model, ctx, fitted, line, *, spread=3.0):
+def line_absorbed_mm(ctx, fitted, line, *, spread=3.0):
     """RMS of a steady line [mm] that the extension's own columns take up, over its phase.
 
     A sinusoid A cos(2 pi f t + phi) through the analysis samples, projected
@@ -265,13 +292,13 @@ def line_absorbed_mm(model, ctx, fitted, line, *, spread=3.0):
 
     Parameters
     ----------
-    model : Model
     ctx : Context
     fitted : ExtensionFit
-        The extension's fit: its parameters and loads set the columns.
+        The extension's fit: its model, parameters and loads set the columns.
     line : dict
         :func:`steady_line`.
     """
+    model = fitted.model
     th = dict(zip(BASE_PARAMS + model.params, fitted.theta))
     A, E, _ = model.design(ctx, th, fitted.loads_kN)
     held = np.hstack([A * ctx.active[None, :], E[:, :1]])
@@ -285,7 +312,7 @@ def line_absorbed_mm(model, ctx, fitted, line, *, spread=3.0):
     return float(line["amplitude_mm"] * np.sqrt(taken / (2 * ctx.n)))
 
 
-def holdout_rms(model, ctx, fitted):
+def holdout_rms(ctx, fitted):
     """RMS on held-out bogies [mm]: fitted on one fold, predicted on the other, both ways.
 
     The model's parameters and coefficients come from the fit to one fold;
@@ -293,9 +320,7 @@ def holdout_rms(model, ctx, fitted):
     The tails of the other fold's basins are modelled with the loads of the
     fit to all samples.
     """
-    sq = 0.0
-    # within the bounds the fit to all samples kept (Model.alternative_bounds)
-    model = replace(model, bounds=fitted.bounds or model.bounds)
+    sq, model = 0.0, fitted.model
     known = replace(ctx, known_loads_kN=fitted.loads_kN)
     for k in (0, 1):
         train, test = known.subset(ctx.fold == k), known.subset(ctx.fold != k)

@@ -11,6 +11,7 @@ from functools import partial
 from typing import Callable
 
 import numpy as np
+from numpy.polynomial import legendre
 
 from ..passage import MAX_ACCELERATION_M_S2
 from .lines import (REACH, bilinear_support_columns, boussinesq_columns, damped_columns,
@@ -60,6 +61,15 @@ MIN_EXPLAINED_STIFFENING = 0.15
 #: nonlinear_foundation extension models [m]: loads farther off hardly bend the
 #: rail at the sensor.
 STIFFENING_ZONE_M = 2.5
+#: Seconds of passage per order of the zero line's drift (Legendre P1 to P_n,
+#: n = T / DRIFT_SECONDS_PER_ORDER for a passage T s long, 2 at least; the BIC
+#: chooses among them, :func:`trackid.diagnose.fitting.chosen_variant`).
+#: P_n's zeros lie about pi T / (2 n) apart at the passage's middle: the drift
+#: follows half-periods down to about 1.6 s, slower than a vehicle passes the
+#: sensor (26 m at 20-45 m/s: 0.6-1.3 s). A whole train's passage, 2-23 s in
+#: the generator's, turns where a drift of 4-20 s period does; two vehicles,
+#: under 3 s in all 1100 records of seeds 500-549, keep P1 and P2.
+DRIFT_SECONDS_PER_ORDER = 1.0
 
 
 @dataclass(frozen=True)
@@ -128,6 +138,11 @@ class Model:
         Extra parameters that name the cause by their value: a finding with
         one two standard errors above its value needs the BIC gain but not
         ``min_explained`` (:func:`clearly_above`).
+    variants : callable, optional
+        context -> models of this cause of several sizes (the drift's
+        Legendre order, which grows with the passage's duration), of which
+        the one with the least BIC at the base fit's shape is fitted
+        (:func:`trackid.diagnose.fitting.chosen_variant`).
     """
 
     name: str
@@ -148,6 +163,7 @@ class Model:
     inside: tuple = ()
     names_within: tuple = ()
     names_above: tuple = ()
+    variants: Callable = None
 
     @property
     def n_params(self):
@@ -179,14 +195,14 @@ def passage_time_s(ctx, x):
     return 0.5 * (lo + hi + x * (hi - lo))
 
 
-def _legendre(x):
-    """Legendre P1, P2 of passage time ``x``, held beyond 1.5 from the passage's middle."""
-    x = np.clip(x, -1.5, 1.5)
-    return np.column_stack([x, 1.5 * x * x - 0.5])
-
-
-def _legendre_time(ctx):
-    return _legendre(passage_time(ctx))
+def _legendre(x, order=2):
+    """Legendre P1 to P_order of passage time ``x``: P1 and P2 held beyond 1.5
+    from the passage's middle, the higher ones (which grow fast out there) beyond 1."""
+    x2 = np.clip(x, -1.5, 1.5)
+    columns = [x2, 1.5 * x2 * x2 - 0.5]
+    if order > 2:
+        columns.append(legendre.legvander(np.clip(x, -1.0, 1.0), order)[:, 3:])
+    return np.column_stack(columns)
 
 
 def drift_change_mm(ctx, drift):
@@ -194,14 +210,34 @@ def drift_change_mm(ctx, drift):
     ExtensionFit of ``baseline_drift``) predicts between the mean times of
     the two sides of the record (``Context.zero_change``) [mm]."""
     z = ctx.zero_change
-    P = _legendre(passage_time(ctx, np.array([z.get("before_s", np.nan), z.get("after_s", np.nan)])))
-    c = np.array([drift.parameters["drift_P1_mm"], drift.parameters["drift_P2_mm"]])
-    return float(np.diff(P @ c)[0])
+    P = _legendre(passage_time(ctx, np.array([z.get("before_s", np.nan), z.get("after_s", np.nan)])),
+                  len(drift.model.coefficients))
+    return float(np.diff(P @ drift.coefficients[1:])[0])
 
 
-def _drift_design(ctx, th, loads):
+def drift_across_weights(order):
+    """Weights of the drift's coefficients P1 to P_order that give its change
+    from the first axle's passing to the last's, P(1) - P(-1) [-]."""
+    return np.diff(_legendre(np.array([-1.0, 1.0]), order), axis=0)[0]
+
+
+def _drift_design(ctx, th, loads, order=2):
     a, e, _ = _base_design(ctx, th, loads)
-    return a, np.hstack([e, _legendre_time(ctx)]), None
+    return a, np.hstack([e, _legendre(passage_time(ctx), order)]), None
+
+
+def drift_model(order):
+    """The zero line's drift as Legendre P1 to P_order of passage time (``order`` coefficients)."""
+    return Model("baseline_drift", (), _no_start, (), partial(_drift_design, order=order),
+                 coefficients=tuple(f"drift_P{k}_mm" for k in range(1, order + 1)),
+                 min_explained=MIN_EXPLAINED_UNMATCHED)
+
+
+def drift_orders(ctx):
+    """The drift models of a passage T s long (first to last axle): orders 2
+    to T / ``DRIFT_SECONDS_PER_ORDER``."""
+    lo, hi = ctx.span_s
+    return [drift_model(n) for n in range(2, max(2, int((hi - lo) / DRIFT_SECONDS_PER_ORDER)) + 1)]
 
 
 def _step_column(ctx, step_at):
@@ -430,9 +466,7 @@ def _void_bounds(f_min_hz):
 
 
 EXTENSIONS = {
-    "baseline_drift": Model("baseline_drift", (), _no_start, (), _drift_design,
-                            coefficients=("drift_P1_mm", "drift_P2_mm"),
-                            min_explained=MIN_EXPLAINED_UNMATCHED),
+    "baseline_drift": replace(drift_model(2), variants=drift_orders),
     # the step's time is searched over the splits of the samples (_step_start)
     "zero_line_step": Model("zero_line_step", ("step_at",), _step_start, ((-np.inf, np.inf),),
                             _step_design, coefficients=("step_mm",),

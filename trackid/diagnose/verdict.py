@@ -151,7 +151,7 @@ def with_steady_line(ctx, finding, fitted, frequency_hz, half_width_hz):
     before the train is the sensor's.
     """
     line = steady_line(ctx, frequency_hz, half_width_hz)
-    line["absorbed_mm"] = (line_absorbed_mm(EXTENSIONS[finding.cause], ctx, fitted, line)
+    line["absorbed_mm"] = (line_absorbed_mm(ctx, fitted, line)
                            if is_strong(line) else float("nan"))
     finding = replace(finding, steady_line=line)
     if not is_steady(finding, ctx.noise_mm):
