@@ -546,12 +546,13 @@ def test_a_step_is_named_only_where_the_zero_line_moves_across_the_train():
 def test_the_zero_line_slopes_on_either_side_tell_a_step_from_a_drift():
     from trackid.diagnose.verdict import sides_show, step_confirmed
 
-    def step(slopes_um_s, se_um_s, drift_mm=0.0212):
+    def step(slopes_um_s, se_um_s, drift_mm=0.0212, drift_worse=5.0):
         sides = {f"slope_{k}_mm_s": s * 1e-3 for k, s in zip(("before", "after"), slopes_um_s)}
         sides.update({f"slope_{k}_se_mm_s": se_um_s * 1e-3 for k in ("before", "after")})
         return _finding("zero_line_step", -500.0, 0.5, parameters={"step_mm": 0.02},
                         zero_line_change={"change_mm": 0.021, "se_mm": 0.0005, "before_s": 0.3,
-                                          "after_s": 2.3, "drift_predicts_mm": drift_mm, **sides})
+                                          "after_s": 2.3, "drift_predicts_mm": drift_mm,
+                                          "drift_bic_above_step": drift_worse, **sides})
     # a change of 21 um over the 2 s between the sides: a drift would move them by 10.5 um/s
     level, moving, unclear = step((0.5, -1.0), 2.0), step((9.0, 12.0), 2.0), step((0.5, -1.0), 8.0)
     assert [sides_show(f.zero_line_change) for f in (level, moving, unclear)] == [
@@ -561,6 +562,29 @@ def test_the_zero_line_slopes_on_either_side_tell_a_step_from_a_drift():
     assert step_confirmed(level) and not step_confirmed(unclear)
     assert not step_confirmed(moving) and not step_confirmed(step((9.0, 12.0), 2.0, drift_mm=0.05))
     assert step_confirmed(step((0.5, -1.0), 8.0, drift_mm=0.05))
+    # a drift that predicts the change yet fits the passage worse than the
+    # step by the BIC's margin (10) does not explain it; moving sides still refuse
+    assert step_confirmed(step((0.5, -1.0), 8.0, drift_worse=10.5))
+    assert not step_confirmed(step((9.0, 12.0), 2.0, drift_worse=150.0))
+
+def test_a_step_that_the_drift_predicts_but_fits_clearly_worse_is_named():
+    # the RBDe 560's 3 vehicles at 15 um, a step of -13.8 um: the sides are
+    # too noisy to tell, and the drift's fit predicts the change across the
+    # train (-13.0 um of -13.8) better than the step's -17.9 um does, yet fits
+    # the passage 45 worse in BIC. Until session 38 the verdict was none
+    from trackid.diagnose.verdict import MIN_DELTA_BIC, sides_show
+
+    record, train, truth = hidden_cause_record("zero_line_step", seed=503, noise="15um",
+                                               sizes={"vehicles": 99})
+    d = diagnose(fit_record(record, train), causes=("zero_line_step", "baseline_drift"), holdout=False)
+    step = d.finding("zero_line_step")
+    z = step.zero_line_change
+    assert sides_show(z) == "undecided"
+    assert abs(z["change_mm"] - z["drift_predicts_mm"]) < abs(z["change_mm"] - step.parameters["step_mm"])
+    assert z["drift_bic_above_step"] > MIN_DELTA_BIC
+    assert d.verdict == "zero_line_step"
+    assert step.parameters["step_mm"] == pytest.approx(truth["step_mm"], rel=0.35)
+
 
 
 @pytest.mark.parametrize("cause, seed, sides", [("zero_line_step", 23, "level"),

@@ -230,12 +230,16 @@ def new_finding(ctx, base, cause, ext, seconds):
 def step_finding(ctx, base, ext, drift, seconds):
     """The Finding of the zero line's step ``ext``, with what must confirm it:
     the change of the zero line across the train (:func:`zero_line_change`)
-    and the change the drift's fit ``drift`` predicts (None: not fitted)."""
+    and the change the drift's fit ``drift`` predicts (None: not fitted), and its BIC less the step's."""
     z = ctx.zero_change
     change, se = z.get("change_mm", np.nan), z.get("se_mm", np.nan)
-    predicted = np.nan if drift is None else drift_change_mm(ctx, drift)
+    predicted, worse = np.nan, np.nan
+    if drift is not None:
+        predicted = drift_change_mm(ctx, drift)
+        worse = delta_bic(ctx.z_mm - ext.prediction_mm, ctx.z_mm - drift.prediction_mm,
+                          drift.n_params - ext.n_params, ctx.noise_rho)
     f = replace(new_finding(ctx, base, "zero_line_step", ext, seconds),
-                zero_line_change={**z, "drift_predicts_mm": predicted})
+                zero_line_change={**z, "drift_predicts_mm": predicted, "drift_bic_above_step": worse})
     step_um = f.parameters["step_mm"] * 1e3
     across = f"the zero line moves by {change * 1e3:+.1f} +- {se * 1e3:.1f} um across the train"
     sides = sides_show(f.zero_line_change)
@@ -256,7 +260,8 @@ def step_finding(ctx, base, ext, drift, seconds):
         note = f"{across} and keeps moving before and after it ({slopes}): a drift, no step of the sensor"
     else:
         note = (f"{across}, which the drift's fit ({predicted * 1e3:+.1f} um) predicts as well as a step "
-                f"of {step_um:+.1f} um does: no step of the sensor")
+                f"of {step_um:+.1f} um does, fitting the passage within {MIN_DELTA_BIC:g} of the step's "
+                "BIC: no step of the sensor")
     return replace(f, notes=f.notes + (note,))
 
 

@@ -77,7 +77,8 @@ class Finding:
     steady_line: dict = None
     #: zero_line_step only: ``Context.zero_change`` (the change across the
     #: train, the sides' mean times and slopes) and the change the drift's fit
-    #: predicts (``drift_predicts_mm``, :func:`drift_change_mm`); None otherwise
+    #: predicts (``drift_predicts_mm``, :func:`drift_change_mm`) and its BIC
+    #: less the step's (``drift_bic_above_step``); None otherwise
     zero_line_change: dict = None
 
     @property
@@ -222,10 +223,15 @@ def sides_show(z):
 
 def drift_predicts_as_well(finding):
     """The drift's fit predicts the zero line's change across the train at
-    least as well as the step of ``finding`` does (False where it was not fitted)."""
+    least as well as the step of ``finding`` does, and fits the passage
+    within ``MIN_DELTA_BIC`` of the step's BIC (False where it was not
+    fitted). A drift of many orders (a whole train's) bends through a step
+    and predicts its change, yet fits the jump itself clearly worse: ICE 1
+    step seeds 502 and 524 at 15 um, 137 and 172 worse."""
     z = finding.zero_line_change or {}
     d = z.get("change_mm", np.nan)
-    return bool(abs(d - z.get("drift_predicts_mm", np.nan)) <= abs(d - finding.parameters["step_mm"]))
+    return bool(abs(d - z.get("drift_predicts_mm", np.nan)) <= abs(d - finding.parameters["step_mm"])
+                and not z.get("drift_bic_above_step", np.nan) > MIN_DELTA_BIC)
 
 
 def is_candidate(finding, noise_mm):
