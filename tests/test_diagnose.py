@@ -567,6 +567,7 @@ def test_the_zero_line_slopes_on_either_side_tell_a_step_from_a_drift():
     assert step_confirmed(step((0.5, -1.0), 8.0, drift_worse=10.5))
     assert not step_confirmed(step((9.0, 12.0), 2.0, drift_worse=150.0))
 
+
 def test_a_step_that_the_drift_predicts_but_fits_clearly_worse_is_named():
     # the RBDe 560's 3 vehicles at 15 um, a step of -13.8 um: the sides are
     # too noisy to tell, and the drift's fit predicts the change across the
@@ -584,7 +585,6 @@ def test_a_step_that_the_drift_predicts_but_fits_clearly_worse_is_named():
     assert z["drift_bic_above_step"] > MIN_DELTA_BIC
     assert d.verdict == "zero_line_step"
     assert step.parameters["step_mm"] == pytest.approx(truth["step_mm"], rel=0.35)
-
 
 
 @pytest.mark.parametrize("cause, seed, sides", [("zero_line_step", 23, "level"),

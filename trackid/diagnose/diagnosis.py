@@ -14,8 +14,9 @@ from ..identify import MAX_LOAD_TO_NOMINAL
 from ..passage import effective_fraction, lag1_correlation
 from .context import ANALYSIS_MARGIN_M, Context, context_from_fit, noise_warnings
 from .models import (BASE, BASE_PARAMS, EXTENSIONS, corrected_for_step, drift_across_weights,
-                     drift_change_mm, passage_time, passage_time_s, step_cost, variable_projection, void_centre_m)
-from .fitting import ExtensionFit, coefficient_covariance, fit_model, holdout_rms
+                     drift_change_mm, passage_time, passage_time_s, step_cost, variable_projection,
+                     void_centre_m)
+from .fitting import ExtensionFit, fit_model, holdout_rms
 from .verdict import (Finding, MIN_DELTA_BIC, at_sleeper_passing, change_matches_step, delta_bic,
                       explained_threshold_mm, is_candidate, is_unexplained, load_scaling_delta_bic,
                       named_by_value, outside_named_range, pressed_on_bounds, rms_beyond,
@@ -355,8 +356,7 @@ def _reported_se(ctx, model, ext):
                                              spectral_half_width_hz(ext.parameters["decay_s"])))
     if model.name == "baseline_drift":
         w = drift_across_weights(len(model.coefficients))
-        cov = coefficient_covariance(model, ctx, ext.theta, ext.loads_kN, ctx.z_mm - ext.prediction_mm)
-        out["drift_across_passage_mm"] = float(np.sqrt(max(w @ cov @ w, 0.0)))
+        out["drift_across_passage_mm"] = float(np.sqrt(max(w @ ext.coefficient_covariance @ w, 0.0)))
     return out
 
 

@@ -14,7 +14,7 @@ from scipy import optimize
 
 from ..passage import effective_fraction, lag1_correlation
 from .context import spread_bogies
-from .models import BASE_PARAMS, variable_projection
+from .models import BASE_PARAMS, Model, variable_projection
 
 #: A load-dependent model (contact states solved at every sample) refines the
 #: starts its grid picks on the samples of at most this many axles, evenly
@@ -48,6 +48,9 @@ class ExtensionFit:
     model : Model
         The model fitted: within ``bounds`` or ``alternative_bounds`` (then
         its ``bounds``), of the size its ``variants`` chose.
+    coefficient_covariance : numpy.ndarray
+        Covariance of the extra linear coefficients, in ``model.coefficients``'
+        order (k, k) [mm^2]; (0, 0) without them.
     """
 
     name: str
@@ -59,7 +62,8 @@ class ExtensionFit:
     n_params: int
     theta: np.ndarray = field(repr=False, default=None)
     coefficients: np.ndarray = field(repr=False, default=None)
-    model: object = field(repr=False, default=None)
+    model: Model = field(repr=False, default=None)
+    coefficient_covariance: np.ndarray = field(repr=False, default=None)
 
 
 def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=60):
@@ -166,11 +170,10 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
     params.update(zip(model.coefficients, map(float, coef[1:])))
     params["offset_mm"] = float(coef[0])
     se = dict(zip(names, se))
-    if model.coefficients:
-        cov = coefficient_covariance(model, ctx, x, loads, r)
-        se.update(zip(model.coefficients, np.sqrt(np.maximum(np.diag(cov), 0.0))))
+    cov = _coefficient_covariance(model, ctx, x, loads, r)
+    se.update(zip(model.coefficients, np.sqrt(np.maximum(np.diag(cov), 0.0))))
     return ExtensionFit(model.name, params, se, loads, pred,
-                        float(np.sqrt(np.mean(r ** 2))), model.n_params, x, coef, model)
+                        float(np.sqrt(np.mean(r ** 2))), model.n_params, x, coef, model, cov)
 
 
 def chosen_variant(model, ctx, base_theta=None):
@@ -210,12 +213,14 @@ def polished_starts(cost, L_m, n):
     return (best + [i for i in order if i not in best])[:n]
 
 
-def coefficient_covariance(model, ctx, theta, loads, r):
+def _coefficient_covariance(model, ctx, theta, loads, r):
     """Covariance of the extra linear coefficients at the fitted shape ``theta``
     (the loads and coefficients as a linear least-squares fit, :func:`parameter_covariance`)."""
+    k = len(model.coefficients)
+    if k == 0:
+        return np.zeros((0, 0))
     A, E, _ = model.design(ctx, dict(zip(BASE_PARAMS + model.params, theta)), loads)
     X = np.hstack([A[:, ctx.active], E])
-    k = len(model.coefficients)
     return parameter_covariance(X, r)[-k:, -k:]
 
 
