@@ -18,7 +18,7 @@ from trackid.cli import format_fit
 from trackid.diagnose import (Diagnosis, EXTENSIONS, ExtensionFit, Finding, context_from_fit, diagnose,
                               explained_threshold_mm, format_diagnosis, is_candidate, verdict)
 from trackid.diagnose.context import MAX_QUIET_TO_DIFFERENCE_NOISE, noise_warnings
-from trackid.diagnose.models import SLEEPER_SPACING_M, _bounded_loads
+from trackid.diagnose.models import SLEEPER_SPACING_M, _bounded_loads, _linear
 from trackid.hidden import SAMPLING_RATE_HZ, hidden_cause_record
 from trackid.identify import fit_record
 from trackid.passage import noise_level
@@ -708,6 +708,17 @@ def test_wheel_loads_are_held_at_their_bound():
     assert loads[1] == 2.0 and np.all(loads <= 2.0)
     free, _ = _bounded_loads(A, E, b, np.full(3, np.inf))
     assert free == pytest.approx([1.0, 3.0, 1.0]) and loads[0] != pytest.approx(1.0)
+
+
+def test_loads_of_a_rank_deficient_design_are_its_minimum_norm_solution():
+    # two axles with the same column (one basin), and one without samples
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=50)
+    A = np.column_stack([a, a, np.zeros(50), rng.normal(size=50)])
+    b = A @ np.array([1.0, 3.0, 5.0, -1.0])
+    x = _linear(A, b)
+    assert x == pytest.approx(np.linalg.lstsq(A, b, rcond=None)[0])
+    assert x == pytest.approx([2.0, 2.0, 0.0, -1.0])
 
 
 def test_a_void_the_wheels_never_close_is_named_with_a_lower_bound():
