@@ -1261,6 +1261,21 @@ def test_the_table_leaves_out_sizes_a_train_cannot_take():
     assert "Not generated (left out): 1 cases" in table and "| speed_change |" not in table
 
 
+def test_the_table_logs_a_twin_that_the_fit_refuses(monkeypatch):
+    # the twin of a whole-train stiffening record (seed 507: Re 460 and coaches
+    # at 0.14 of its wheel load) was refused before find_passage's light
+    # vehicles, and its RecordError ended the table's run
+    from trackid import diagnose_table
+    from trackid.record import RecordError
+
+    def refused(*args, **kwargs):
+        raise RecordError("<twin>: record does not match the train")
+    monkeypatch.setattr(diagnose_table, "twin_base_rms_mm", refused)
+    case = diagnose_table.run_case("speed_change", 3, "5um")
+    assert case["verdict"] == "speed_change" and "does not match" in case["twin_error"]
+    assert "twin_base_rms_mm" not in case and not diagnose_table.below_noise(case)
+
+
 def test_the_table_counts_each_cause_against_its_own_threshold():
     from trackid.diagnose_table import below_noise, summarise
 

@@ -246,3 +246,21 @@ def test_the_template_line_of_a_train_is_the_sum_of_its_axles_lines():
     assert np.abs(train_line(s, offsets, 0.75) - dense).max() < 1e-12
     # within 3 L only, the tails are missing: the reach is what makes it exact
     assert np.abs(train_line(s, offsets, 0.75, reach=3.0) - dense).max() > 1e-3
+
+
+@pytest.mark.parametrize("train_id, light", [("Re460_EWIV", 0.25), ("Sgns_freight", 0.12)])
+def test_light_vehicles_behind_a_heavy_one_are_matched(catalogue, train_id, light):
+    # a Re 460 with four EW IV coaches at 0.25 of their load (0.15 of the
+    # locomotive's wheel), a loaded Sgns wagon and five at 0.12 (an empty
+    # wagon's 24.5 kN is 0.22): at the default height only the heavy
+    # vehicle's peaks are axles, and its four basins alone match nothing
+    train = catalogue[train_id]
+    loads = train.nominal_wheel_loads_N * np.where(train.axle_vehicle == 0, 1.0, light)
+    rec = synth.elastic_line_record(train, speed_m_s=25.0, L_m=0.75, wheel_loads_N=loads, seed=4)
+    t, z = rec.time, rec.channels["deflection"]
+    heights = _peaks(rec).height_m
+    assert heights.min() > 0.5 * heights.max() and heights.size <= 4
+    _, p = P.find_passage(t, z, None, train.axle_positions_m, record_span_s=(t[0], t[-1]))
+    assert p.speed_m_s == pytest.approx(25.0, rel=2e-3)
+    # the first axle passes x = 0 after the record's lead of 15 m
+    assert p.axle_times()[0] == pytest.approx(15.0 / 25.0, abs=2e-3)

@@ -29,6 +29,7 @@ from .diagnose import EXTENSIONS, diagnose, explained_threshold_mm, is_candidate
 from .hidden import (ALSO_SHOWS, HIDDEN, MEASURED_ON, NOISE_LEVELS, SWITCHED_OFF,
                      expected_verdict, hidden_cause_record, size_names)
 from .identify import fit_record
+from .record import RecordError
 from .workers import process_pool
 
 #: The parameter compared with the truth per cause: (reported name, truth name, scale).
@@ -69,12 +70,17 @@ def run_case(cause, seed, noise, sizes=None):
         out.update(verdict="error", error=f"{type(e).__name__}: {e}")
         return out
     out.update(logged_diagnosis(d, cause))
-    if cause in MEASURED_ON:
-        sizes = {**(sizes or {}), **MEASURED_ON[cause]}
-        out["reference_base_rms_mm"] = base_rms_mm(*hidden_cause_record(cause, seed=seed, noise=noise,
-                                                                        sizes=sizes)[:2])
-    if cause in SWITCHED_OFF:
-        out["twin_base_rms_mm"] = twin_base_rms_mm(cause, seed, noise, sizes)
+    # a twin that trackid fit refuses is logged; the effect is then measured
+    # against the noise (below_noise)
+    try:
+        if cause in MEASURED_ON:
+            pair = {**(sizes or {}), **MEASURED_ON[cause]}
+            out["reference_base_rms_mm"] = base_rms_mm(*hidden_cause_record(
+                cause, seed=seed, noise=noise, sizes=pair)[:2])
+        if cause in SWITCHED_OFF:
+            out["twin_base_rms_mm"] = twin_base_rms_mm(cause, seed, noise, sizes)
+    except RecordError as e:
+        out["twin_error"] = str(e)
     return out
 
 

@@ -10,6 +10,7 @@ wheels press it), the train's elastic lines are correlated with the record
 instead. Positions are measured along the direction of travel.
 """
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 import pandas as pd
@@ -390,6 +391,15 @@ SMOOTHING_LADDER_S = (0.0025, 0.008, 0.02)
 BOGIE_SMOOTHING_S = (0.05,)
 
 
+#: Least height of an axle's peak, as a share of the tall peaks', at which
+#: :func:`find_passage` looks again where the default 0.2 finds no passage:
+#: an empty wagon's wheel carries 0.15-0.25 of a loaded one's or a
+#: locomotive's (Sgns: 24.5 of 110 kN, data/trains), and behind them its
+#: peaks fall below 0.2 (a Re 460 with four coaches at 0.15 of its wheel
+#: load, Sgns wagons at 0.1-0.15 behind a loaded one: test_passage).
+LIGHT_VEHICLE_RELATIVE_HEIGHT = 0.1
+
+
 def find_passage(time, z, valid, axle_positions_m, **match_options):
     """Detect the axles and match them to the train, lightest smoothing first.
 
@@ -415,10 +425,34 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
     -------
     peaks : AxlePeaks
     passage : Passage
+
+    Notes
+    -----
+    Where neither the peaks nor the template match, the peaks are detected
+    again down to ``LIGHT_VEHICLE_RELATIVE_HEIGHT`` of the tall ones, and
+    their pattern matched by axles and by bogies: light vehicles behind a
+    heavy one. A record that matches at the default height is matched as
+    before; where this fails too, the first refusal is raised.
     """
+    try:
+        return _passage_from_peaks(time, z, valid, axle_positions_m, template=True, **match_options)
+    except RecordError as first:
+        try:
+            return _passage_from_peaks(
+                time, z, valid, axle_positions_m, template=False,
+                peak_options={"min_relative_height": LIGHT_VEHICLE_RELATIVE_HEIGHT}, **match_options)
+        except RecordError:
+            raise first from None
+
+
+def _passage_from_peaks(time, z, valid, axle_positions_m, *, template, peak_options=None,
+                        **match_options):
+    """:func:`find_passage` on the peaks of ``peak_options`` (:func:`detect_axle_peaks`'),
+    with the train's template as the last resort where ``template``."""
+    detect = partial(detect_axle_peaks, time, z, valid, **(peak_options or {}))
     first, detected, doubtful = None, {}, None
     for smoothing in SMOOTHING_LADDER_S:
-        peaks = detected[smoothing] = detect_axle_peaks(time, z, valid, smoothing_s=smoothing)
+        peaks = detected[smoothing] = detect(smoothing_s=smoothing)
         try:
             passage = match_axle_pattern(peaks, axle_positions_m, **match_options)
         except RecordError as exc:
@@ -443,7 +477,7 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
         for smoothing in SMOOTHING_LADDER_S + BOGIE_SMOOTHING_S:
             peaks = detected.get(smoothing)
             if peaks is None:
-                peaks = detect_axle_peaks(time, z, valid, smoothing_s=smoothing)
+                peaks = detect(smoothing_s=smoothing)
             try:
                 centre_passage = match_axle_pattern(peaks, centres, tolerance_m=tol, **match_options)
             except RecordError:
@@ -459,6 +493,10 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
             # peaks pushed beyond the tolerance off their bogies (a light wagon
             # behind a heavy one) can match a wrong speed, a tall one left out
             doubtful = doubtful or (peaks, passage, explained)
+    if not template:
+        if doubtful is None:
+            raise first
+        return doubtful[:2]
     # a rail that rings as strongly as the wheels press it (a long void) leaves
     # no peak pattern at all: the train's whole deflection pattern still fits
     try:
