@@ -264,3 +264,22 @@ def test_light_vehicles_behind_a_heavy_one_are_matched(catalogue, train_id, ligh
     assert p.speed_m_s == pytest.approx(25.0, rel=2e-3)
     # the first axle passes x = 0 after the record's lead of 15 m
     assert p.axle_times()[0] == pytest.approx(15.0 / 25.0, abs=2e-3)
+
+
+def test_the_peaks_of_light_vehicles_win_over_a_template_that_turns_the_train(catalogue):
+    # an RBDe 560 with its cars at 0.73, 0.38 and 0.21 of their loads on a
+    # soft track (L = 0.88 m): at the default height the control car's peaks
+    # are no axles, and the template, one scale for every axle, explains the
+    # record a little better reversed (the unit's axle spacings differ by
+    # 0.2 m end to end), putting the motor car's loads on the control car.
+    # The peaks down to 0.1 of the tall ones match it forward and explain more
+    train = catalogue["RBDe560"]
+    loads = train.nominal_wheel_loads_N * np.array([0.728, 0.382, 0.209])[train.axle_vehicle]
+    rec = synth.elastic_line_record(train, speed_m_s=21.33, L_m=0.879, wheel_loads_N=loads, seed=27)
+    t, z, span = rec.time, rec.channels["deflection"], (rec.time[0], rec.time[-1])
+    template = P.match_train_template(t, z, None, train.axle_positions_m, record_span_s=span)
+    assert template.direction == "reverse"
+    _, p = P.find_passage(t, z, None, train.axle_positions_m, record_span_s=span)
+    assert p.direction == "forward" and p.matched_as == "axles"
+    assert P.template_explained(t, z, None, p) > P.template_explained(t, z, None, template)
+    assert p.axle_times()[0] == pytest.approx(15.0 / 21.33, abs=2e-3)

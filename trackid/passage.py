@@ -407,10 +407,9 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
     closing) yields more peaks than axles at light smoothing; a heavier moving
     average merges them again. The first smoothing at which the pattern
     matches wins, unless the match leaves over ``MAX_TEMPLATE_OUTSIDE`` of the
-    deflection outside its axles (:func:`deflection_outside`): then the
-    train's template (:func:`match_train_template`) replaces it where the
-    template explains more. When nothing matches, the refusal of the
-    lightest smoothing is raised.
+    deflection outside its axles (:func:`deflection_outside`): then it is a
+    candidate among others (Notes), the train's template
+    (:func:`match_train_template`) one of them.
 
     Parameters
     ----------
@@ -428,27 +427,57 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
 
     Notes
     -----
-    Where neither the peaks nor the template match, the peaks are detected
-    again down to ``LIGHT_VEHICLE_RELATIVE_HEIGHT`` of the tall ones, and
-    their pattern matched by axles and by bogies: light vehicles behind a
-    heavy one. A record that matches at the default height is matched as
-    before; where this fails too, the first refusal is raised.
+    Where the peaks at the default height match no pattern, or one that
+    leaves a bogie out, the candidates are that match, the pattern of the
+    peaks detected down to ``LIGHT_VEHICLE_RELATIVE_HEIGHT`` of the tall ones
+    (light vehicles behind a heavy one) and the train's template, and the one
+    whose lines explain most of the record wins (:func:`template_explained`;
+    the first of equals). When none is found, the refusal of the lightest
+    smoothing at the default height is raised.
     """
+    refusal, peaks, passage, explained = _peak_passage(time, z, valid, axle_positions_m,
+                                                       **match_options)
+    if passage is not None and explained is None:
+        return peaks, passage
+    candidates = [] if passage is None else [(explained, peaks, passage)]
+    _, peaks, passage, explained = _peak_passage(
+        time, z, valid, axle_positions_m,
+        peak_options={"min_relative_height": LIGHT_VEHICLE_RELATIVE_HEIGHT}, **match_options)
+    if passage is not None:
+        explained = template_explained(time, z, valid, passage) if explained is None else explained
+        candidates.append((explained, peaks, passage))
+    # a rail that rings as strongly as the wheels press it (a long void) leaves
+    # no peak pattern at all: the train's whole deflection pattern still fits
     try:
-        return _passage_from_peaks(time, z, valid, axle_positions_m, template=True, **match_options)
-    except RecordError as first:
-        try:
-            return _passage_from_peaks(
-                time, z, valid, axle_positions_m, template=False,
-                peak_options={"min_relative_height": LIGHT_VEHICLE_RELATIVE_HEIGHT}, **match_options)
-        except RecordError:
-            raise first from None
+        template = match_train_template(time, z, valid, axle_positions_m, **match_options)
+    except RecordError:
+        pass
+    else:
+        candidates.append((template_explained(time, z, valid, template),
+                           detect_axle_peaks(time, z, valid, smoothing_s=SMOOTHING_LADDER_S[0]),
+                           template))
+    if not candidates:
+        raise refusal
+    _, peaks, passage = max(candidates, key=lambda c: c[0])
+    return peaks, passage
 
 
-def _passage_from_peaks(time, z, valid, axle_positions_m, *, template, peak_options=None,
-                        **match_options):
-    """:func:`find_passage` on the peaks of ``peak_options`` (:func:`detect_axle_peaks`'),
-    with the train's template as the last resort where ``template``."""
+def _peak_passage(time, z, valid, axle_positions_m, *, peak_options=None, **match_options):
+    """The axle pattern of the peaks of ``peak_options`` (:func:`detect_axle_peaks`),
+    by axles and by bogies, lightest smoothing first (:func:`find_passage`).
+
+    Returns
+    -------
+    refusal : RecordError or None
+        That of the lightest smoothing, where its peaks match no pattern.
+    peaks : AxlePeaks or None
+    passage : Passage or None
+        None where no pattern matches.
+    explained : float or None
+        Where the match leaves a bogie out (:func:`deflection_outside`) or
+        its refined lines miss the record: the share of the record they
+        explain (:func:`template_explained`); None for a match without doubt.
+    """
     detect = partial(detect_axle_peaks, time, z, valid, **(peak_options or {}))
     first, detected, doubtful = None, {}, None
     for smoothing in SMOOTHING_LADDER_S:
@@ -459,7 +488,7 @@ def _passage_from_peaks(time, z, valid, axle_positions_m, *, template, peak_opti
             first = first or exc
             continue
         if deflection_outside(time, z, valid, passage)[0] <= MAX_TEMPLATE_OUTSIDE:
-            return peaks, passage
+            return first, peaks, passage, None
         # a whole bogie's basin outside the matched axles: a ringing span's
         # maxima taken for axles, the pattern matched a bogie late or early
         doubtful = (peaks, passage, template_explained(time, z, valid, passage))
@@ -488,26 +517,14 @@ def _passage_from_peaks(time, z, valid, axle_positions_m, *, template, peak_opti
                 time, z, valid, axle_passage_from_bogies(centre_passage, pos, centres, group),
                 max_shift_m=tol)
             if explained >= MIN_REFINE_EXPLAINED or centre_passage.n_matched == len(centres):
-                return peaks, passage
+                return first, peaks, passage, None
             # a bogie left without its peak where the lines miss the record:
             # peaks pushed beyond the tolerance off their bogies (a light wagon
             # behind a heavy one) can match a wrong speed, a tall one left out
             doubtful = doubtful or (peaks, passage, explained)
-    if not template:
-        if doubtful is None:
-            raise first
-        return doubtful[:2]
-    # a rail that rings as strongly as the wheels press it (a long void) leaves
-    # no peak pattern at all: the train's whole deflection pattern still fits
-    try:
-        template = match_train_template(time, z, valid, pos, **match_options)
-    except RecordError:
-        if doubtful is None:
-            raise first from None
-        return doubtful[:2]
-    if doubtful is not None and doubtful[2] >= template_explained(time, z, valid, template):
-        return doubtful[:2]
-    return detected[SMOOTHING_LADDER_S[0]], template
+    if doubtful is None:
+        return first, None, None, None
+    return (first, *doubtful)
 
 
 #: Step of the log-speed grid of :func:`match_train_template` [-]: over a
