@@ -206,3 +206,23 @@ def test_a_variable_held_by_its_bound_does_not_stop_the_convergence_check():
     assert not step_within_errors(x, np.array([1e-5, 1e-7, 5.0]), se, lo, hi)
     # an inner variable whose step exceeds a thousandth of its error
     assert not step_within_errors(np.array([95.0, 0.8, 1.0]), np.array([1e-3, 0.0, 0.0]), se, lo, hi)
+
+
+def test_a_known_direction_puts_a_symmetric_train_s_loads_on_their_wagons(catalogue):
+    # six identical Sgns wagons, loaded unequally, running reverse: the axle
+    # pattern is the same either way round, the fit reports "forward" and its
+    # loads belong to the wagons in the other order; --direction settles it
+    train = catalogue["Sgns_freight"]
+    loads = train.nominal_wheel_loads_N * np.array([1.0, 0.3, 1.0, 0.8, 0.3, 0.6])[train.axle_vehicle]
+    rec = synth.elastic_line_record(train, speed_m_s=20.0, L_m=0.75, wheel_loads_N=loads,
+                                    direction="reverse", seed=1)
+
+    def worst_load_error(direction):
+        fit = fit_record(rec, train, direction=direction)
+        est = np.array([a["wheel_load_kN"] for a in fit.to_dict()["axles"]]) * 1e3
+        return fit.passage, np.abs(est / loads - 1).max()
+
+    found, error = worst_load_error(None)
+    assert found.direction == "forward" and found.ambiguous_direction and error > 0.5
+    given, error = worst_load_error("reverse")
+    assert given.direction == "reverse" and not given.ambiguous_direction and error < 0.01

@@ -41,7 +41,8 @@ def format_fit(result):
     p = result.passage
     lines = [f"record   {result.record}  [channel {result.channel}]",
              f"train    {result.train}, {p.direction}"
-             + (" (direction ambiguous: symmetric train)" if p.ambiguous_direction else ""),
+             + (" (direction ambiguous: symmetric train; --direction sets it)" if p.ambiguous_direction
+                else ""),
              f"speed    {p.speed_m_s:.2f} m/s ({p.speed_m_s * 3.6:.1f} km/h, {p.speed_source}), "
              f"acceleration {p.acceleration_m_s2:+.3f} m/s2",
              ("pattern  no peak pattern matched: the train's elastic lines were correlated "
@@ -105,7 +106,8 @@ def cmd_fit(args):
     result = fit_record(record, train, channel=args.channel,
                         ei=EI_UIC60 if args.ei is None else args.ei * 1e6,
                         grouping=args.groups, window=args.window,
-                        speed_m_s=args.speed, sleeper_spacing_m=args.sleeper_spacing,
+                        speed_m_s=args.speed, direction=args.direction,
+                        sleeper_spacing_m=args.sleeper_spacing,
                         prior_load_sd_N=None if args.prior_load_sd is None
                         else args.prior_load_sd * 1e3)
     from .plotting import plot_fit
@@ -225,7 +227,8 @@ def cmd_verify(args):
 
     record, train = _record_and_train(args)
     print("fitting Eq. (10) ...", file=sys.stderr)
-    fit = fit_record(record, train, channel=args.channel, speed_m_s=args.speed)
+    fit = fit_record(record, train, channel=args.channel, speed_m_s=args.speed,
+                     direction=args.direction)
     results = []
     for c in fit.channels:
         print(f"channel {c.name}: running the forward model ...", file=sys.stderr)
@@ -265,7 +268,7 @@ def cmd_void(args):
 
     record, train = _record_and_train(args)
     print("fitting Eq. (10) to every channel ...", file=sys.stderr)
-    fit = fit_record(record, train, speed_m_s=args.speed)
+    fit = fit_record(record, train, speed_m_s=args.speed, direction=args.direction)
     channels = args.channels.split(",") if args.channels else None
     unknown = [c for c in channels or () if c not in record.channels]
     if unknown:
@@ -316,6 +319,9 @@ def _add_record_options(p):
                    help="flip the sign of the channel (for sensors that count downward "
                         "as negative)")
     p.add_argument("--speed", type=float, help="known speed [m/s] instead of the axle pattern")
+    p.add_argument("--direction", choices=("forward", "reverse"),
+                   help="known direction of travel: forward where the train's first catalogue "
+                        "vehicle passes first (default: from the axle pattern)")
     p.add_argument("--json", nargs="?", const="-", metavar="PATH",
                    help="write the JSON result to PATH, or to stdout without PATH")
     p.add_argument("--plot", metavar="PATH", help="write a figure (PNG, PDF, SVG)")

@@ -23,7 +23,8 @@ def cmd_diagnose(args):
         raise SystemExit(f"trackid diagnose: unknown cause(s) {', '.join(unknown)}; "
                          f"expected some of {', '.join(CAUSES)}")
     print("fitting Eq. (10) ...", file=sys.stderr)
-    fit = fit_record(record, train, channel=args.channel, speed_m_s=args.speed)
+    fit = fit_record(record, train, channel=args.channel, speed_m_s=args.speed,
+                     direction=args.direction)
     # every sensor of a joint fit is diagnosed: each sees its own stretch of track
     names = [c.name for c in fit.channels]
     found = []

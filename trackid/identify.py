@@ -853,7 +853,7 @@ def step_within_errors(x, step, se, lo, hi, share=1e-3):
 
 def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
                window=WINDOW_DEFAULT, speed_m_s=None,
-               sleeper_spacing_m=SLEEPER_SPACING_DEFAULT_M, prior_load_sd_N=None):
+               sleeper_spacing_m=SLEEPER_SPACING_DEFAULT_M, prior_load_sd_N=None, direction=None):
     """Identify wheel loads, L and z_void from a record, Eq. (10).
 
     A record with several channels is fitted jointly unless ``channel`` picks
@@ -880,6 +880,10 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
         Standard deviation [N] of a Gaussian prior pulling each wheel load
         toward the catalogue's nominal load (axles without one are free);
         for a single channel over a void, where loads, L and z_void trade off.
+    direction : {"forward", "reverse"}, optional
+        Known direction of travel, "forward" where the train's first
+        catalogue vehicle passes the sensors first; by default found from the
+        axle pattern (a symmetric train's is reported as "forward").
 
     Returns
     -------
@@ -899,7 +903,7 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
         return find_passage(
             t, z, usable, train.axle_positions_m, record_span_s=span, speed_m_s=speed_m_s,
             source=f"{record.source} [{name}]" if len(names) > 1 else record.source,
-            train_name=f"train {train.id}", **options)
+            train_name=f"train {train.id}", **{"direction": direction, **options})
 
     spiked = []
     for name in names:
