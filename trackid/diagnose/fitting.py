@@ -177,24 +177,33 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
 
 
 def chosen_variant(model, ctx, base_theta=None):
-    """The variant of ``model`` (``Model.variants``) with the least BIC at
-    the base fit's shape ``base_theta`` (``trackid fit``'s without it) and
-    the variant's first start, its loads and coefficients solved.
-
-    BIC = n_eff ln(RSS) + k ln(n_eff), n_eff of the record's AR(1) noise
-    (:func:`trackid.diagnose.verdict.delta_bic`), k the variant's parameters.
-    """
+    """The variant of ``model`` (``Model.variants``) with the least BIC
+    (:func:`delta_bic`, against the first variant) at the base fit's shape
+    ``base_theta`` (``trackid fit``'s without it) and the variant's first
+    start, its loads and coefficients solved."""
     variants = model.variants(ctx)
     if len(variants) == 1:
         return variants[0]
     s = ctx.start
     base = list(base_theta) if base_theta is not None else [s["L_m"], s["shift_s"], s["speed_m_s"]]
-    n_eff = ctx.n * effective_fraction(ctx.noise_rho)
+    r = [variable_projection(m, ctx, base + list(m.start(ctx, {})[0]), s["state_loads_kN"])[0]
+         for m in variants]
+    k0 = variants[0].n_params
+    bic = [delta_bic(r[0], ri, m.n_params - k0, ctx.noise_rho) for m, ri in zip(variants, r)]
+    return variants[int(np.argmin(bic))]
 
-    def bic(m):
-        r = variable_projection(m, ctx, base + list(m.start(ctx, {})[0]), s["state_loads_kN"])[0]
-        return n_eff * np.log(max(float(r @ r), 1e-300)) + m.n_params * np.log(n_eff)
-    return min(variants, key=bic)
+
+def delta_bic(r_before, r_after, n_params, noise_rho):
+    """BIC of the extension minus the base's, for AR(1) noise.
+
+    BIC = n_eff ln(RSS / n) + k ln(n_eff), with the effective sample count
+    n_eff = n (1 - rho) / (1 + rho) of the record's noise (lag-1
+    autocorrelation rho of its quiet samples, :func:`noise_model`).
+    """
+    n_eff = r_after.size * effective_fraction(noise_rho)
+    ratio = max(float(r_after @ r_after), 1e-300) / max(float(r_before @ r_before), 1e-300)
+    return float(n_eff * np.log(ratio) + n_params * np.log(n_eff))
+
 
 
 def polished_starts(cost, L_m, n):

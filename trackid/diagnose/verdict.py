@@ -10,10 +10,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..identify import on_bound
-from ..passage import effective_fraction
 from ..record import finite_or_none
 from .models import EXTENSIONS, MIN_EXPLAINED_TO_NOISE, UNIFORM_RIPPLE
-from .fitting import fit_model, line_absorbed_mm, steady_line
+from .fitting import delta_bic, fit_model, line_absorbed_mm, steady_line
 
 #: An extension is a finding when it lowers the BIC by at least this much and
 #: explains its model's share of the noise level (``Model.min_explained``,
@@ -101,18 +100,6 @@ class Finding:
                                                     for k, v in self.zero_line_change.items()}),
                 "notes": list(self.notes),
                 "seconds": self.seconds}
-
-
-def delta_bic(r_before, r_after, n_params, noise_rho):
-    """BIC of the extension minus the base's, for AR(1) noise.
-
-    BIC = n_eff ln(RSS / n) + k ln(n_eff), with the effective sample count
-    n_eff = n (1 - rho) / (1 + rho) of the record's noise (lag-1
-    autocorrelation rho of its quiet samples, :func:`noise_model`).
-    """
-    n_eff = r_after.size * effective_fraction(noise_rho)
-    ratio = max(float(r_after @ r_after), 1e-300) / max(float(r_before @ r_before), 1e-300)
-    return float(n_eff * np.log(ratio) + n_params * np.log(n_eff))
 
 
 def explained_threshold_mm(cause, noise_mm):
