@@ -17,7 +17,7 @@ def row(key, n, **kw):
     return {"row_key": key, "manifest_row": n, "path": f"r{n}.csv", "file_sha256": "f" * 64,
             "site": "S1", "km": 1.0, "rail": "left", "sensor": "A", "train": "RBDe560",
             "train_id": "RBDe560", "date": "2026-03-02", "channel": None,
-            "speed_given_m_s": None, "notes": ""} | kw
+            "speed_given_m_s": None, "direction_given": None, "notes": ""} | kw
 
 
 def new_survey(conn, **kw):
@@ -142,7 +142,7 @@ def test_export_writes_every_table_as_csv(tmp_path, fit_doc):
         "stiffness_kN_per_mm"]                                      # full precision
 
 
-def test_the_axles_table_says_how_much_was_missing_near_each_axle(tmp_path, fit_doc):
+def test_columns_added_later_appear_in_stores_written_before(tmp_path, fit_doc):
     db = tmp_path / "r.sqlite"
     conn = open_store(db)
     sync_rows(conn, new_survey(conn), [row("a", 2)])
@@ -150,10 +150,13 @@ def test_the_axles_table_says_how_much_was_missing_near_each_axle(tmp_path, fit_
     stored = [r[0] for r in conn.execute("SELECT missing_fraction FROM axles ORDER BY axle")]
     assert stored == [a["missing_fraction"] for a in sorted(fit_doc["fit"]["axles"],
                                                             key=lambda a: a["index"])]
-    # a store written before the column existed gains it, empty, and keeps its rows
+    # a store written before the columns existed gains them, empty, and keeps its rows
     conn.execute("ALTER TABLE axles DROP COLUMN missing_fraction")
+    conn.execute("ALTER TABLE records DROP COLUMN direction_given")
     conn.close()
     conn = open_store(db)
     rows = conn.execute("SELECT wheel_load_kN, missing_fraction FROM axles").fetchall()
     assert len(rows) == 12 and all(r[1] is None and r[0] is not None for r in rows)
+    rows = conn.execute("SELECT L_m, direction_given FROM records").fetchall()
+    assert len(rows) == 1 and rows[0][0] is not None and rows[0][1] is None
     conn.close()

@@ -1,5 +1,7 @@
 """Survey manifests (CSV and TOML, and their refusals) and the batch: bad records,
 re-runs that redo nothing, edits that redo only what changed, the command line."""
+from dataclasses import replace
+import hashlib
 import io
 import json
 import shutil
@@ -7,6 +9,7 @@ import sqlite3
 import sys
 import types
 
+import numpy as np
 import pytest
 
 from trackid import survey
@@ -63,6 +66,20 @@ def test_toml_manifest_with_defaults_equals_the_csv(tmp_path):
     assert b.rows[1].place == "[[records]] entry 2"
 
 
+def test_the_direction_column_and_the_row_key(tmp_path):
+    m = write(tmp_path / "m.csv", HEADER + ",direction\n"
+              "a.csv,S1,1.0,left,A,RBDe560,2026-03-02,Reverse\n"
+              "b.csv,S1,1.2,left,B,RBDe560,2026-03-02,\n")
+    a, b = read_manifest(m).rows
+    assert (a.direction, b.direction) == ("reverse", None)
+    keys = {d: survey.row_key(replace(b, direction=d), "f" * 64, "t" * 64)
+            for d in (None, "forward", "reverse")}
+    assert len(set(keys.values())) == 3
+    # a row without a direction keeps the key of stores written before the column
+    ident = ["b.csv", None, "RBDe560", None, "f" * 64, "t" * 64]
+    assert keys[None] == hashlib.sha256(json.dumps(ident).encode()).hexdigest()
+
+
 @pytest.mark.parametrize("body, words", [
     ("path,site,km,rail,train,date\na.csv,S1,1.0,left,RBDe560,2026-03-02\n",
      ["line 1", "no column(s) 'sensor'"]),
@@ -82,6 +99,8 @@ def test_toml_manifest_with_defaults_equals_the_csv(tmp_path):
      ["line 3 puts site S1, rail left, sensor A at km 1.200", "line 2 at km 1.000"]),
     (HEADER + ",speed_m_s\na.csv,S1,1.0,left,A,RBDe560,2026-03-02,-3\n",
      ["line 2", "speed_m_s is '-3'", "positive speed"]),
+    (HEADER + ",direction\na.csv,S1,1.0,left,A,RBDe560,2026-03-02,backwards\n",
+     ["line 2", "direction is 'backwards'", "expected forward", "reverse"]),
     ("# only a comment\n", ["the manifest is empty"]),
     (HEADER + "\n", ["lists no records"]),
 ])
@@ -365,8 +384,6 @@ def test_run_survey_refuses_a_train_file_that_is_not_a_train(tmp_path, catalogue
 
 
 def test_a_record_of_two_sensors_is_listed_once_per_channel(tmp_path, catalogue):
-    from dataclasses import replace
-
     from trackid import synth
 
     train = catalogue["RBDe560"]
@@ -393,3 +410,34 @@ def test_a_record_of_two_sensors_is_listed_once_per_channel(tmp_path, catalogue)
     run = run_survey(m, tmp_path / "r2.sqlite", workers=1)
     err = list(records_of(tmp_path / "r2.sqlite").values())[0]["error"]
     assert "2 channels (ref, void)" in err and "'channel' column" in err
+
+
+def test_a_direction_given_in_the_manifest_reaches_the_fit(tmp_path, catalogue):
+    from trackid import synth
+
+    # six Sgns wagons loaded unequally running reverse: the axle pattern is the
+    # same either way round, and without the direction the loads go to the
+    # wagons in the other order (as in test_identify)
+    train = catalogue["Sgns_freight"]
+    loads = train.nominal_wheel_loads_N * np.array([1.0, 0.3, 1.0, 0.8, 0.3, 0.6])[train.axle_vehicle]
+    rec = synth.elastic_line_record(train, speed_m_s=20.0, L_m=0.75, wheel_loads_N=loads,
+                                    direction="reverse", seed=1)
+    write_record(tmp_path / "found.csv", rec)
+    shutil.copyfile(tmp_path / "found.csv", tmp_path / "given.csv")
+    m = write(tmp_path / "m.csv", HEADER + ",direction\n"
+              "found.csv,S1,1.000,left,A,Sgns_freight,2026-03-02,\n"
+              "given.csv,S1,1.000,right,A,Sgns_freight,2026-03-02,reverse\n")
+    run = run_survey(m, tmp_path / "r.sqlite", workers=1)
+    assert (run.n_ok, run.n_error) == (2, 0)
+    conn = open_store(tmp_path / "r.sqlite", create=False)
+    try:
+        recs = {r["path"]: dict(r) for r in conn.execute("SELECT * FROM records")}
+        error = {p: np.abs(np.array([a[0] for a in conn.execute(
+            "SELECT wheel_load_kN FROM axles WHERE record_id=? ORDER BY axle",
+            (recs[p]["record_id"],))]) * 1e3 / loads - 1).max() for p in recs}
+    finally:
+        conn.close()
+    assert (recs["found.csv"]["direction_given"], recs["found.csv"]["direction"]) == (None, "forward")
+    assert (recs["given.csv"]["direction_given"], recs["given.csv"]["direction"]) == ("reverse",
+                                                                                      "reverse")
+    assert error["found.csv"] > 0.5 and error["given.csv"] < 0.01

@@ -327,7 +327,8 @@ def _evidence(flag, records, surveys, findings):
     options = FitOptions.from_json(survey["options_json"])
     task = FitTask(int(rec["record_id"]), str(path), resolve_train(folder, rec["train"]),
                    rec["channel"], rec["speed_given_m_s"] if pd.notna(rec["speed_given_m_s"])
-                   else None, options)
+                   else None, options,
+                   rec["direction_given"] if pd.notna(rec["direction_given"]) else None)
     _, result = fit_one(task)
     ev.figure = plot_fit(result)
     import matplotlib.pyplot as plt

@@ -8,7 +8,10 @@ carry):
     options as JSON, the toolkit version, when it was started and finished
     (``finished_utc`` is empty while it runs or after it was killed).
 ``records``
-    One row per manifest row: where and when it was measured, ``status``
+    One row per manifest row: where and when it was measured, the speed and
+    direction the manifest gives (``speed_given_m_s``, ``direction_given``;
+    empty where the passage finds them; ``direction_given`` empty too in stores
+    written before the column was added), ``status``
     (``pending`` until fitted, then ``ok`` or ``error`` with the ``error``
     text), the passage (speed, direction), the whole-passage fit (L,
     stiffness, void depth with standard errors), warnings, the diagnosis
@@ -90,6 +93,7 @@ CREATE TABLE records (
     date TEXT NOT NULL,
     channel TEXT,
     speed_given_m_s REAL,
+    direction_given TEXT,
     notes TEXT,
     status TEXT NOT NULL CHECK (status IN ('pending', 'ok', 'error')),
     error TEXT,
@@ -165,7 +169,10 @@ CREATE TABLE findings (
 
 #: Manifest columns of a records row, set when the row is first stored.
 _ROW_COLUMNS = ("row_key", "manifest_row", "path", "file_sha256", "site", "km", "rail",
-                "sensor", "train", "train_id", "date", "channel", "speed_given_m_s", "notes")
+                "sensor", "train", "train_id", "date", "channel", "speed_given_m_s",
+                "direction_given", "notes")
+#: Columns added to the schema after stores were written: (table, column, type).
+_ADDED_COLUMNS = (("axles", "missing_fraction", "REAL"), ("records", "direction_given", "TEXT"))
 #: What may change in the manifest without the row being fitted again.
 _METADATA_COLUMNS = ("manifest_row", "site", "km", "rail", "sensor", "date", "notes")
 _GROUP_KEYS = ("L_m", "L_se_m", "stiffness_kN_per_mm", "stiffness_se_kN_per_mm",
@@ -255,10 +262,11 @@ def open_store(path, *, create=True):
                  f"a SQLite database with tables {', '.join(sorted(names))}")
         raise SurveyError(f"{path}: {found}; expected a trackid results store of schema "
                           f"{SCHEMA_VERSION}")
-    # a store written before the axles gained missing_fraction: the column is
-    # added, empty for the rows already there (nothing else changes)
-    if "missing_fraction" not in {r[1] for r in conn.execute("PRAGMA table_info(axles)")}:
-        conn.execute("ALTER TABLE axles ADD COLUMN missing_fraction REAL")
+    # a store written before a column was added gains it, empty for the rows
+    # already there (nothing else changes)
+    for table, column, kind in _ADDED_COLUMNS:
+        if column not in {r[1] for r in conn.execute(f"PRAGMA table_info({table})")}:
+            conn.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
     return conn
 
 

@@ -10,7 +10,7 @@ Dask distributed cluster and writes each result to the SQLite store of
 
 A record that cannot be fitted is stored with its error and the survey goes
 on. A survey that is killed and started again resumes: a row is identified by
-its record file, channel, train and speed together with the content hashes of
+its record file, channel, train, speed and direction together with the content hashes of
 the record and train files, so a finished row is neither redone nor
 duplicated, and a row whose file or fit inputs changed is fitted again.
 """
@@ -55,8 +55,10 @@ __all__ = ["SurveyError", "ManifestRow", "Manifest", "FitOptions", "FitTask", "S
 #: Columns every manifest row must give.
 MANIFEST_COLUMNS = ("path", "site", "km", "rail", "sensor", "train", "date")
 #: Columns a manifest may give: the channel of a multi-channel record, a
-#: known speed [m/s] instead of the one found from the axle pattern, free text.
-OPTIONAL_COLUMNS = ("channel", "speed_m_s", "notes")
+#: known speed [m/s] instead of the one found from the axle pattern, the known
+#: direction of travel (``forward`` or ``reverse``: a symmetric train's is
+#: otherwise reported ``forward``), free text.
+OPTIONAL_COLUMNS = ("channel", "speed_m_s", "direction", "notes")
 
 _CHAINAGE = re.compile(r"([+-]?\d+)\+(\d{1,3}(?:\.\d*)?)$")
 _TOML_KEYS = ("label", "defaults", "records")
@@ -88,6 +90,8 @@ class ManifestRow:
         Deflection channel, needed when the record has several.
     speed_m_s : float or None
         Known speed [m/s]; None to find it from the axle pattern.
+    direction : {"forward", "reverse"} or None
+        Known direction of travel; None to find it from the axle pattern.
     notes : str
     """
 
@@ -102,6 +106,7 @@ class ManifestRow:
     date: str
     channel: str | None = None
     speed_m_s: float | None = None
+    direction: str | None = None
     notes: str = ""
 
 
@@ -329,9 +334,13 @@ def _manifest_row(values, row, place, source):
             raise SurveyError(f"{where}: speed_m_s is '{values['speed_m_s']}'; expected a "
                               "positive speed in m/s, or an empty cell")
     channel = _text(values.get("channel", ""), "channel", where)
+    direction = _text(values.get("direction", ""), "direction", where).lower()
+    if direction not in ("", "forward", "reverse"):
+        raise SurveyError(f"{where}: direction is '{values['direction']}'; expected forward "
+                          "(the train's first catalogue vehicle first), reverse, or an empty cell")
     return ManifestRow(row, place, cells["path"], cells["site"], km, cells["rail"],
                        cells["sensor"], cells["train"], date, channel or None,
-                       speed if speed != "" else None,
+                       speed if speed != "" else None, direction or None,
                        _text(values.get("notes", ""), "notes", where))
 
 
@@ -425,6 +434,7 @@ class FitTask:
     channel: str | None
     speed_m_s: float | None
     options: FitOptions
+    direction: str | None = None
 
 
 def file_sha256(path):
@@ -446,14 +456,18 @@ def resolve_train(folder, ref):
 
 
 def row_key(row, record_sha256, train_sha256):
-    """The identity of a row's fit: record file, channel, train, speed and the
-    content of the record and train files.
+    """The identity of a row's fit: record file, channel, train, speed, direction
+    and the content of the record and train files.
 
     Site, kilometre, rail, sensor, date and notes are not part of it: correcting
     them updates the stored row without fitting it again.
     """
     ident = [Path(os.path.normpath(row.path)).as_posix(), row.channel, row.train,
              row.speed_m_s, record_sha256, train_sha256]
+    if row.direction is not None:
+        # appended only when given: the rows of stores written before the
+        # column keep their keys, and resume without being fitted again
+        ident.append(row.direction)
     return hashlib.sha256(json.dumps(ident).encode()).hexdigest()
 
 
@@ -492,7 +506,8 @@ def _prepare(manifest):
                   "path": row.path, "file_sha256": sha, "site": row.site, "km": row.km,
                   "rail": row.rail, "sensor": row.sensor, "train": row.train,
                   "train_id": train.id if train else None, "date": row.date,
-                  "channel": row.channel, "speed_given_m_s": row.speed_m_s, "notes": row.notes}
+                  "channel": row.channel, "speed_given_m_s": row.speed_m_s,
+                  "direction_given": row.direction, "notes": row.notes}
         out.append((values, str(path), train, error))
     return out
 
@@ -553,7 +568,7 @@ def fit_one(task):
     o = task.options
     return record, fit_record(record, task.train, channel=task.channel, ei=o.ei_N_m2,
                               grouping=o.grouping, window=o.window, speed_m_s=task.speed_m_s,
-                              sleeper_spacing_m=o.sleeper_spacing_m)
+                              sleeper_spacing_m=o.sleeper_spacing_m, direction=task.direction)
 
 
 def _fit(task):
@@ -754,7 +769,8 @@ def run_survey(manifest, db, *, options=FitOptions(), workers=None, scheduler=No
                 failed.append({"status": "error", "error": error, "record_id": record_id})
             else:
                 tasks.append(FitTask(record_id, path, train, values["channel"],
-                                     values["speed_given_m_s"], options))
+                                     values["speed_given_m_s"], options,
+                                     values["direction_given"]))
         n_done_before = len(manifest.rows) - len(pending)
         notes = []
         if scheduler:
