@@ -220,9 +220,33 @@ def test_a_known_direction_puts_a_symmetric_train_s_loads_on_their_wagons(catalo
     def worst_load_error(direction):
         fit = fit_record(rec, train, direction=direction)
         est = np.array([a["wheel_load_kN"] for a in fit.to_dict()["axles"]]) * 1e3
-        return fit.passage, np.abs(est / loads - 1).max()
+        return fit, np.abs(est / loads - 1).max()
 
     found, error = worst_load_error(None)
-    assert found.direction == "forward" and found.ambiguous_direction and error > 0.5
+    assert found.passage.direction == "forward" and found.passage.ambiguous_direction
+    assert error > 0.5
     given, error = worst_load_error("reverse")
-    assert given.direction == "reverse" and not given.ambiguous_direction and error < 0.01
+    assert given.passage.direction == "reverse" and not given.passage.ambiguous_direction
+    assert error < 0.01
+    # a symmetric train's pattern does not contradict the direction given
+    assert not [w for w in given.warnings if "direction" in w]
+
+
+@pytest.mark.parametrize("name, fitted", [("RBDe560", True), ("Re460_EWIV", False)])
+def test_a_direction_the_peaks_contradict_is_warned_of_or_refused(catalogue, name, fitted):
+    # forward records given reverse: the RBDe 560's pattern matches both ways
+    # (worse reverse) and is fitted as given, with a warning; the Re 460 does
+    # not fit the record reverse, and the refusal says which way it does
+    train = catalogue[name]
+    rec = synth.elastic_line_record(train, speed_m_s=25.0, L_m=0.75, seed=1)
+    assert not [w for w in fit_record(rec, train, direction="forward").warnings
+                if "direction" in w]
+    if fitted:
+        fit = fit_record(rec, train, direction="reverse")
+        assert fit.passage.direction == "reverse"
+        assert any("running forward (12 of 12 axles" in w and "check the direction" in w
+                   for w in fit.warnings)
+    else:
+        with pytest.raises(RecordError, match=r"running forward the peaks match \(20 of 20 axles"
+                                              r".*check the direction given \(reverse\)"):
+            fit_record(rec, train, direction="reverse")

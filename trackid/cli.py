@@ -321,7 +321,8 @@ def _add_record_options(p):
     p.add_argument("--speed", type=float, help="known speed [m/s] instead of the axle pattern")
     p.add_argument("--direction", choices=("forward", "reverse"),
                    help="known direction of travel: forward where the train's first catalogue "
-                        "vehicle passes first (default: from the axle pattern)")
+                        "vehicle passes first (default: from the axle pattern; a direction the "
+                        "pattern contradicts is warned of)")
     p.add_argument("--json", nargs="?", const="-", metavar="PATH",
                    help="write the JSON result to PATH, or to stdout without PATH")
     p.add_argument("--plot", metavar="PATH", help="write a figure (PNG, PDF, SVG)")

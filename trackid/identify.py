@@ -905,6 +905,23 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
             source=f"{record.source} [{name}]" if len(names) > 1 else record.source,
             train_name=f"train {train.id}", **{"direction": direction, **options})
 
+    def match_given(name):
+        try:
+            return match(name)
+        except RecordError as exc:
+            # a direction given wrongly makes the other direction's pattern fail
+            free = None
+            if direction is not None:
+                try:
+                    free = match(name, direction=None)[1]
+                except RecordError:
+                    pass
+            if free is None or free.direction == direction:
+                raise
+            raise RecordError(f"{exc}; running {free.direction} the peaks match "
+                              f"({passage_matched(free)}): check the direction given "
+                              f"({direction})") from None
+
     spiked = []
     for name in names:
         z = record.channels[name]
@@ -918,8 +935,10 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
                           f"of the fit (at {at} s)")
         check_downward_positive(z, usable, record.source, name)
         data[name] = (z, usable)
-        peaks, passages[name] = match(name)
+        peaks, passages[name] = match_given(name)
         noise[name] = peaks.noise_m
+    contradicted = [] if direction is None else direction_warnings(
+        {c: (passages[c], match(c, direction=None)[1]) for c in names}, train.id)
     notes = list(record.notes) + spiked
     if len(names) > 1:
         depth = {c: basin_depth(*data[c]) for c in names}
@@ -1002,7 +1021,42 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
     return _result(record, names, x, train, sol.passage, groups, n_g, grouping, sol, whole,
                    noise, consistency, alone, ei=ei, window=window,
                    sleeper_spacing_m=sleeper_spacing_m, zeros=zeros, notes=notes,
-                   channels=channels, loads_from=loads_from, missing=missing)
+                   channels=channels, loads_from=loads_from, missing=missing,
+                   warnings=contradicted)
+
+
+def direction_warnings(passages, train_id):
+    """Warnings for the channels whose axle pattern contradicts the direction given.
+
+    Parameters
+    ----------
+    passages : dict
+        Per channel, (passage matched in the given direction, passage matched
+        in either).
+    train_id : str
+
+    Returns
+    -------
+    list of str
+        One per channel whose free match runs the other way and is not
+        ambiguous (a symmetric train's pattern cannot contradict a direction).
+    """
+    prefix = len(passages) > 1
+    return [(f"channel {c}: " if prefix else "")
+            + f"the peaks match train {train_id} running {free.direction} "
+            f"({passage_matched(free)}) better than {given.direction} as given "
+            f"({passage_matched(given)}); the loads are those of the wheels in the order "
+            "given: check the direction"
+            for c, (given, free) in passages.items()
+            if free.direction != given.direction and not free.ambiguous_direction]
+
+
+def passage_matched(passage):
+    """How ``passage`` was matched, in words: axles matched and their timing, or the template."""
+    if passage.matched_as == "template":
+        return "by the template of the train's elastic lines"
+    return (f"{passage.n_matched} of {len(passage.axle_order)} axles, timing "
+            f"{passage.timing_rms_m:.2f} m RMS")
 
 
 def basin_depth(z, usable):
@@ -1118,7 +1172,7 @@ def _channel_curves(sol, c, measured):
 
 def _result(record, names, x, train, passage, groups, n_g, grouping, sol, whole, noise,
             consistency, alone, *, ei, window, sleeper_spacing_m, zeros, notes, channels,
-            loads_from, missing):
+            loads_from, missing, warnings=()):
     order = passage.axle_order
     n = len(order)
     se = np.sqrt(np.maximum(np.diag(sol.cov), 0.0))
@@ -1134,7 +1188,8 @@ def _result(record, names, x, train, passage, groups, n_g, grouping, sol, whole,
                     for i in range(n)), key=lambda a: a.index)
     sd = np.sqrt(np.maximum(np.diag(sol.cov), 1e-300))
     corr = sol.cov / np.outer(sd, sd)
-    per_channel, warnings = [], gap_warnings(names, missing, order, sol.F_kN, se, window)
+    per_channel = []
+    warnings = list(warnings) + gap_warnings(names, missing, order, sol.F_kN, se, window)
     for c, name in enumerate(names):
         gfits = _groups_out(sol, groups, order, ei, range(c * n_g, (c + 1) * n_g))
         if alone[c] is not None:
