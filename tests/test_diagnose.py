@@ -89,8 +89,13 @@ def test_cli_writes_the_diagnose_schema(tmp_path, capsys):
     _, train, _ = hidden_cause_record("speed_change", seed=3)
     (tmp_path / "t.toml").write_text(_train_toml(train))
     assert args.func(args) == 0
-    doc = json.loads(capsys.readouterr().out)
+    out = capsys.readouterr().out
+    doc = json.loads(out)
     assert doc["schema"] == "trackid.diagnose/1" and doc["base_model"] == "eq10"
+    # standard JSON: what was not held out is null, not NaN (which strict parsers refuse)
+    assert "NaN" not in out and "Infinity" not in out
+    assert all(f["holdout_rms_before_mm"] is None and f["holdout_rms_after_mm"] is None
+               for f in doc["findings"])
     assert doc["verdict"] == "speed_change"
     keys = {"cause", "parameters", "rms_before_mm", "rms_after_mm", "delta_bic",
             "holdout_rms_before_mm", "holdout_rms_after_mm"}

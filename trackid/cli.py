@@ -124,12 +124,12 @@ def emit(args, doc, show, plot):
     ``plot(path)`` may return the list of files it wrote (one figure per
     channel); otherwise it wrote ``path``."""
     if args.json == "-":
-        print(json.dumps(doc, indent=2, default=_json_default))
+        print(json.dumps(doc, indent=2, default=_json_default, allow_nan=False))
     else:
         show()
         if args.json:
             with open(args.json, "w", encoding="utf-8") as fh:
-                json.dump(doc, fh, indent=2, default=_json_default)
+                json.dump(doc, fh, indent=2, default=_json_default, allow_nan=False)
             print(f"wrote {args.json}")
     if args.plot:
         written = plot(args.plot)

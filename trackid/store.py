@@ -187,7 +187,8 @@ def _now_utc():
 
 
 def _json(value):
-    return json.dumps(value, default=_json_scalar, sort_keys=True)
+    # NaN is no JSON: the documents carry null for what is not a number
+    return json.dumps(value, default=_json_scalar, sort_keys=True, allow_nan=False)
 
 
 def _json_scalar(o):

@@ -84,7 +84,7 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
         Cause ids to try (default all of DESIGN.md section 4).
     holdout : bool
         Also measure the RMS on held-out bogies, for the findings that
-        could win the verdict (the others report NaN).
+        could win the verdict (the others report NaN, null in ``to_dict``).
     progress : callable, optional
         Called with a line of text as each extension is fitted.
 

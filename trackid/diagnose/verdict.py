@@ -89,8 +89,9 @@ class Finding:
                 "standard_errors": self.se, "n_params": self.n_params,
                 "rms_before_mm": self.rms_before_mm, "rms_after_mm": self.rms_after_mm,
                 "explained_rms_mm": self.explained_mm, "delta_bic": self.delta_bic,
-                "holdout_rms_before_mm": self.holdout_rms_before_mm,
-                "holdout_rms_after_mm": self.holdout_rms_after_mm,
+                # null where not held out (not a candidate for the verdict, or --no-holdout)
+                "holdout_rms_before_mm": finite_or_none(self.holdout_rms_before_mm),
+                "holdout_rms_after_mm": finite_or_none(self.holdout_rms_after_mm),
                 "delta_bic_over_nested": self.beats,
                 "load_scaling_delta_bic": finite_or_none(self.load_scaling_delta_bic),
                 "steady_line_before_train": (None if self.steady_line is None else
