@@ -1,8 +1,10 @@
 """The SQLite results store: schema, refusals, survey identity, row sync, one
 transaction per record, export to CSV."""
 import csv
+import json
 import sqlite3
 
+import numpy as np
 import pytest
 
 from trackid import synth
@@ -160,3 +162,16 @@ def test_columns_added_later_appear_in_stores_written_before(tmp_path, fit_doc):
     rows = conn.execute("SELECT L_m, direction_given FROM records").fetchall()
     assert len(rows) == 1 and rows[0][0] is not None and rows[0][1] is None
     conn.close()
+
+
+def test_json_columns_carry_null_for_what_is_not_a_number(tmp_path, fit_doc):
+    # a document with NaN or inf anywhere is stored as standard JSON, the rest unchanged
+    conn = open_store(tmp_path / "r.sqlite")
+    sync_rows(conn, new_survey(conn), [row("a", 2)])
+    fit = dict(fit_doc["fit"], extra={"nan": float("nan"), "values": [1.5, np.inf, np.float64(-np.inf)]})
+    store_result(conn, 1, dict(fit_doc, fit=fit))
+    text = conn.execute("SELECT fit_json FROM records").fetchone()[0]
+    conn.close()
+    assert "NaN" not in text and "Infinity" not in text
+    assert json.loads(text)["extra"] == {"nan": None, "values": [1.5, None, None]}
+    assert json.loads(text)["axles"] == json.loads(json.dumps(fit_doc["fit"]["axles"]))

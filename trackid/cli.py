@@ -9,7 +9,7 @@ import numpy as np
 
 from . import __version__
 from .params import EI_UIC60
-from .record import RecordError
+from .record import RecordError, json_ready
 from .diagnose_cli import add_command as add_diagnose_command
 from .survey_cli import add_commands as add_survey_commands
 from .survey_cli import add_fit_options
@@ -124,12 +124,12 @@ def emit(args, doc, show, plot):
     ``plot(path)`` may return the list of files it wrote (one figure per
     channel); otherwise it wrote ``path``."""
     if args.json == "-":
-        print(json.dumps(doc, indent=2, default=_json_default, allow_nan=False))
+        print(json.dumps(json_ready(doc), indent=2, default=_json_default, allow_nan=False))
     else:
         show()
         if args.json:
             with open(args.json, "w", encoding="utf-8") as fh:
-                json.dump(doc, fh, indent=2, default=_json_default, allow_nan=False)
+                json.dump(json_ready(doc), fh, indent=2, default=_json_default, allow_nan=False)
             print(f"wrote {args.json}")
     if args.plot:
         written = plot(args.plot)

@@ -21,6 +21,18 @@ def finite_or_none(value):
     return value if np.isfinite(value) else None
 
 
+def json_ready(value):
+    """``value`` (nested dicts, lists and tuples) with every NaN or inf float as
+    None: JSON has no such numbers, and strict parsers refuse ``NaN``."""
+    if isinstance(value, dict):
+        return {k: json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return finite_or_none(value)
+    return value
+
+
 @dataclass(frozen=True)
 class Record:
     """One passage measured by one or more synchronous deflection sensors.

@@ -42,7 +42,7 @@ import sqlite3
 
 import numpy as np
 
-from .record import RecordError, finite_or_none
+from .record import RecordError, finite_or_none, json_ready
 
 __all__ = ["SurveyError", "SCHEMA_VERSION", "TABLES", "open_store", "transaction",
            "begin_survey", "sync_rows", "store_result", "finish_survey", "export_tables",
@@ -187,8 +187,7 @@ def _now_utc():
 
 
 def _json(value):
-    # NaN is no JSON: the documents carry null for what is not a number
-    return json.dumps(value, default=_json_scalar, sort_keys=True, allow_nan=False)
+    return json.dumps(json_ready(value), default=_json_scalar, sort_keys=True, allow_nan=False)
 
 
 def _json_scalar(o):
