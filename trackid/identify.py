@@ -905,17 +905,19 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
             source=f"{record.source} [{name}]" if len(names) > 1 else record.source,
             train_name=f"train {train.id}", **{"direction": direction, **options})
 
+    def either_way(name):
+        # the passage matched without the direction given; None where refused
+        try:
+            return match(name, direction=None)[1]
+        except RecordError:
+            return None
+
     def match_given(name):
         try:
             return match(name)
         except RecordError as exc:
             # a direction given wrongly makes the other direction's pattern fail
-            free = None
-            if direction is not None:
-                try:
-                    free = match(name, direction=None)[1]
-                except RecordError:
-                    pass
+            free = either_way(name) if direction is not None else None
             if free is None or free.direction == direction:
                 raise
             raise RecordError(f"{exc}; running {free.direction} the peaks match "
@@ -938,7 +940,7 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
         peaks, passages[name] = match_given(name)
         noise[name] = peaks.noise_m
     contradicted = [] if direction is None else direction_warnings(
-        {c: (passages[c], match(c, direction=None)[1]) for c in names}, train.id)
+        {c: (passages[c], either_way(c)) for c in names}, train.id)
     notes = list(record.notes) + spiked
     if len(names) > 1:
         depth = {c: basin_depth(*data[c]) for c in names}
@@ -1032,7 +1034,7 @@ def direction_warnings(passages, train_id):
     ----------
     passages : dict
         Per channel, (passage matched in the given direction, passage matched
-        in either).
+        in either or None where that match was refused).
     train_id : str
 
     Returns
@@ -1048,7 +1050,8 @@ def direction_warnings(passages, train_id):
             f"({passage_matched(given)}); the loads are those of the wheels in the order "
             "given: check the direction"
             for c, (given, free) in passages.items()
-            if free.direction != given.direction and not free.ambiguous_direction]
+            if free is not None and free.direction != given.direction
+            and not free.ambiguous_direction]
 
 
 def passage_matched(passage):
