@@ -75,6 +75,17 @@ def test_a_finding_beats_the_base_in_rms_bic_and_held_out_bogies():
     assert f.holdout_rms_after_mm < f.holdout_rms_before_mm
 
 
+def test_the_document_is_standard_json():
+    # NaN (an axle without samples, a finding not held out) is null: strict parsers refuse NaN
+    record, train, _ = hidden_cause_record("speed_change", seed=2)
+    d = diagnose(fit_record(record, train), causes=("speed_change",), holdout=False)
+    d = replace(d, residuals={**d.residuals, "rms_per_axle_mm": [0.1, float("nan")]})
+    doc = d.to_dict()
+    json.dumps(doc, allow_nan=False)
+    assert doc["residual_analysis"]["rms_per_axle_mm"] == [0.1, None]
+    assert doc["findings"][0]["holdout_rms_after_mm"] is None
+
+
 def test_cli_writes_the_diagnose_schema(tmp_path, capsys):
     from trackid.io import write_record
 

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..identify import MAX_LOAD_TO_NOMINAL
 from ..passage import effective_fraction, lag1_correlation
+from ..record import json_ready
 from .context import ANALYSIS_MARGIN_M, Context, context_from_fit, noise_warnings
 from .models import (BASE, BASE_PARAMS, EXTENSIONS, corrected_for_step, drift_across_weights,
                      drift_change_mm, passage_time, passage_time_s, step_cost, variable_projection,
@@ -53,22 +54,24 @@ class Diagnosis:
         return next(f for f in self.findings if f.cause == cause)
 
     def to_dict(self):
-        return {"schema": "trackid.diagnose/1", "record": self.record, "channel": self.channel,
-                "base_model": "eq10",
-                "base": {"description": "Eq. (10): one L, constant offset (z_void), wheel loads at most "
-                                        f"{MAX_LOAD_TO_NOMINAL:g} x nominal, constant "
-                                        f"speed, samples within {ANALYSIS_MARGIN_M:g} m of an axle"
-                                        + ("; with the zero line's step (finding zero_line_step)"
-                                           if self.base_as_read is not None else ""),
-                         "parameters": self.base.parameters, "rms_mm": self.base.rms_mm},
-                "noise_mm": self.noise_mm, "noise_lag1_correlation": self.context.noise_rho,
-                "verdict": self.verdict,
-                "findings": [{**f.to_dict(),
-                              "explained_threshold_mm": explained_threshold_mm(f.cause, self.noise_mm),
-                              "explained_threshold_waived_by": list(named_by_value(f, self.noise_mm))}
-                             for f in sorted(self.findings, key=lambda f: f.delta_bic)],
-                "residual_analysis": self.residuals, "warnings": list(self.warnings),
-                "seconds": self.seconds}
+        doc = {"schema": "trackid.diagnose/1", "record": self.record, "channel": self.channel,
+               "base_model": "eq10",
+               "base": {"description": "Eq. (10): one L, constant offset (z_void), wheel loads at most "
+                                       f"{MAX_LOAD_TO_NOMINAL:g} x nominal, constant "
+                                       f"speed, samples within {ANALYSIS_MARGIN_M:g} m of an axle"
+                                       + ("; with the zero line's step (finding zero_line_step)"
+                                          if self.base_as_read is not None else ""),
+                        "parameters": self.base.parameters, "rms_mm": self.base.rms_mm},
+               "noise_mm": self.noise_mm, "noise_lag1_correlation": self.context.noise_rho,
+               "verdict": self.verdict,
+               "findings": [{**f.to_dict(),
+                             "explained_threshold_mm": explained_threshold_mm(f.cause, self.noise_mm),
+                             "explained_threshold_waived_by": list(named_by_value(f, self.noise_mm))}
+                            for f in sorted(self.findings, key=lambda f: f.delta_bic)],
+               "residual_analysis": self.residuals, "warnings": list(self.warnings),
+               "seconds": self.seconds}
+        # standard JSON: null where a value is not a number (an axle without samples)
+        return json_ready(doc)
 
 
 def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
