@@ -179,6 +179,26 @@ def test_ringing_peaks_are_not_taken_for_axles_of_an_accelerating_train():
     assert abs(fit.passage.acceleration_m_s2) < 1.0
 
 
+def test_the_template_matches_basins_as_deep_as_four_noise_levels(catalogue):
+    # a Re 460 with coaches on a stiff track (L = 0.5 m, basins 0.1-0.2 mm) under
+    # 50 um of noise: no peak stands 8 noise levels out, and the noise is 40 %
+    # of the record's mean square; the template explains 80 % of what is left
+    from trackid.identify import fit_record
+
+    train = catalogue["Re460_EWIV"]
+    for seed in (0, 1):
+        rec = synth.elastic_line_record(train, speed_m_s=25.0, L_m=0.5, seed=seed,
+                                        noise_m=50e-6, hum_m=17e-6, quantum_m=2e-6)
+        fit = fit_record(rec, train)
+        assert fit.passage.matched_as == "template"
+        assert fit.passage.speed_m_s == pytest.approx(25.0, rel=0.01)
+        assert fit.summary.L_m == pytest.approx(0.5, rel=0.05)
+        t, z = rec.time, rec.channels["deflection"]
+        with pytest.raises(RecordError, match="deflection above its noise"):
+            P.match_train_template(t, z, None, catalogue["RBDe560"].axle_positions_m,
+                                   record_span_s=(t[0], t[-1]))
+
+
 @pytest.mark.parametrize("given, record_of, words", [
     # the template covers 20 of the freight train's 24 axles: a wagon is left out
     ("Re460_EWIV", "Sgns_freight", "unexplained"),

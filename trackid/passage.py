@@ -531,7 +531,8 @@ def _peak_passage(time, z, valid, axle_positions_m, *, peak_options=None, **matc
 #: 100 m train a 0.5 % step misplaces the last axle by at most 0.25 m, within
 #: the basin; the best speed is then refined ten times finer.
 TEMPLATE_SPEED_STEP = 0.005
-#: Least share of the record's mean square that the train's template must
+#: Least share of the record's sum of squares above its noise
+#: (:func:`above_noise_sum_of_squares`) that the train's template must
 #: explain for :func:`match_train_template` to accept it [-]. Records whose
 #: peak pattern fails (a long void ringing at +-2 mm, seeds 104, 116, 139 of
 #: the hidden-cause table) reach 0.56-0.71, the right train on a clean record
@@ -656,12 +657,13 @@ def match_train_template(time, z, valid, axle_positions_m, *, record_span_s, spe
     if ambiguous:   # a symmetric train: report it as listed in the catalogue
         fits.sort(key=lambda f: f[1] != "forward")
     score, way, order, offsets, v, t_ref = fits[0]
-    explained = score / max(float(zf @ zf), 1e-300)
+    explained = score / max(above_noise_sum_of_squares(zf), 1e-300)
     if explained < MIN_TEMPLATE_EXPLAINED:
         raise RecordError(
             f"{source}: record does not match the train: no axle pattern in its peaks, and the "
-            f"elastic lines of {train_name} explain at best {explained:.0%} of the record "
-            f"({way}, {v:.2f} m/s); expected at least {MIN_TEMPLATE_EXPLAINED:.0%}")
+            f"elastic lines of {train_name} explain at best {explained:.0%} of the record's "
+            f"deflection above its noise ({way}, {v:.2f} m/s); expected at least "
+            f"{MIN_TEMPLATE_EXPLAINED:.0%}")
     passage = Passage(way, order, offsets, t_ref, float(v), 0.0, np.full(len(pos), np.nan),
                       float("nan"), "given" if speed_m_s is not None else "pattern",
                       ambiguous, "template")
@@ -675,6 +677,20 @@ def match_train_template(time, z, valid, axle_positions_m, *, record_span_s, spe
             f"{times.min():.3f}..{times.max():.3f} s) leave a deflection of {share:.0%} of the "
             f"train's at t = {at:.3f} s unexplained; expected at most {MAX_TEMPLATE_OUTSIDE:.0%}")
     return passage
+
+
+def above_noise_sum_of_squares(z):
+    """Sum of squares of ``z`` less that of its white noise (:func:`noise_level`),
+    at least half of it [as z^2].
+
+    At 50 um of noise on a stiff track's 0.2 mm basins the noise is 40 % of
+    a record's mean square: a share of the whole record would hold the
+    right train's lines (45 % of it, 80 % of the deflection above the noise)
+    to the bar of the wrong trains'. No more than half is taken for noise: a
+    record of noise alone has no deflection to explain.
+    """
+    total = float(z @ z)
+    return max(total - z.size * noise_level(z) ** 2, 0.5 * total)
 
 
 def _levelled(time, z, valid):
