@@ -199,6 +199,25 @@ def test_the_template_matches_basins_as_deep_as_four_noise_levels(catalogue):
                                    record_span_s=(t[0], t[-1]))
 
 
+def test_peaks_within_eight_noise_levels_are_matched_where_nothing_else_is(monkeypatch):
+    # a Re 460 with five coaches on a stiff track (L = 0.57 m) under 30 um of
+    # noise, the reference beam's ground sinking under every bogie: 7 of the
+    # 20 axles stand 8 noise levels out, all 20 stand 5 out, and the template
+    # (no ground motion in it) explains 37 % of the deflection
+    from trackid.hidden import hidden_cause_record
+    from trackid.identify import fit_record
+
+    rec, train, truth = hidden_cause_record(
+        "sensor_base_motion", seed=31109, noise={"white_m": 30e-6, "hum_m": 10e-6, "quantum_m": 5e-6},
+        sizes={"speed_m_s": 18.8, "L_m": 0.57, "vehicles": 99})
+    fit = fit_record(rec, train)
+    assert fit.passage.n_matched == 20
+    assert fit.passage.speed_m_s == pytest.approx(18.8, rel=0.005)
+    monkeypatch.setattr(P, "FALLBACK_PEAK_OPTIONS", P.FALLBACK_PEAK_OPTIONS[:1])
+    with pytest.raises(RecordError, match="7 axle peaks"):
+        fit_record(rec, train)
+
+
 @pytest.mark.parametrize("given, record_of, words", [
     # the template covers 20 of the freight train's 24 axles: a wagon is left out
     ("Re460_EWIV", "Sgns_freight", "unexplained"),

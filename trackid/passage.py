@@ -398,6 +398,19 @@ BOGIE_SMOOTHING_S = (0.05,)
 #: peaks fall below 0.2 (a Re 460 with four coaches at 0.15 of its wheel
 #: load, Sgns wagons at 0.1-0.15 behind a loaded one: test_passage).
 LIGHT_VEHICLE_RELATIVE_HEIGHT = 0.1
+#: Least prominence of an axle's peak [noise levels] at which
+#: :func:`find_passage` looks last, where the light vehicles' peaks match
+#: nothing either, against the default 8. The peaks are sought in the record
+#: smoothed over 2.5 ms, which takes white noise down 3.6-fold at 2.4 kHz; its
+#: own maxima stand about one noise level out. Under 30 um of noise a Re 460
+#: with coaches on a stiff track, the reference beam's ground sinking under
+#: each bogie, showed its 20 axles 6-8 noise levels out: 7 stood 8 out.
+FALLBACK_MIN_SNR = 5.0
+#: The peaks :func:`find_passage` tries in turn where the default's match nothing
+#: or only doubtfully (:func:`detect_axle_peaks` options).
+FALLBACK_PEAK_OPTIONS = ({"min_relative_height": LIGHT_VEHICLE_RELATIVE_HEIGHT},
+                         {"min_relative_height": LIGHT_VEHICLE_RELATIVE_HEIGHT,
+                          "min_snr": FALLBACK_MIN_SNR})
 
 
 def find_passage(time, z, valid, axle_positions_m, **match_options):
@@ -430,6 +443,8 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
     Where the peaks at the default height match no pattern, or one that
     leaves a bogie out, the candidates are that match, the pattern of the
     peaks detected down to ``LIGHT_VEHICLE_RELATIVE_HEIGHT`` of the tall ones
+    (where those match nothing, down to ``FALLBACK_MIN_SNR`` noise levels too:
+    ``FALLBACK_PEAK_OPTIONS``)
     (light vehicles behind a heavy one) and the train's template, and the one
     whose lines explain most of the record wins (:func:`template_explained`;
     the first of equals). When none is found, the refusal of the lightest
@@ -440,12 +455,13 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
     if passage is not None and explained is None:
         return peaks, passage
     candidates = [] if passage is None else [(explained, peaks, passage)]
-    _, peaks, passage, explained = _peak_passage(
-        time, z, valid, axle_positions_m,
-        peak_options={"min_relative_height": LIGHT_VEHICLE_RELATIVE_HEIGHT}, **match_options)
-    if passage is not None:
-        explained = template_explained(time, z, valid, passage) if explained is None else explained
-        candidates.append((explained, peaks, passage))
+    for options in FALLBACK_PEAK_OPTIONS:
+        _, peaks, passage, explained = _peak_passage(time, z, valid, axle_positions_m,
+                                                     peak_options=options, **match_options)
+        if passage is not None:
+            explained = template_explained(time, z, valid, passage) if explained is None else explained
+            candidates.append((explained, peaks, passage))
+            break
     # a rail that rings as strongly as the wheels press it (a long void) leaves
     # no peak pattern at all: the train's whole deflection pattern still fits
     try:
