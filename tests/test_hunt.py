@@ -2,6 +2,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from trackid import hunt
 
@@ -20,10 +21,13 @@ def test_non_finite_fields_are_found_by_their_path():
     assert hunt.non_finite_fields(doc, "x") == {"x.b[].c", "x.d[]"}
 
 
-def test_a_case_is_fitted_diagnosed_and_plotted_with_standard_json():
-    case = hunt.run_hunt_case(4)        # a track grid at 15 um; every fourth case is plotted
+@pytest.mark.parametrize("i, verdict", [(4, "track_grid_resonance"), (45, "sensor_base_motion")])
+def test_a_case_is_fitted_diagnosed_plotted_and_verified_with_standard_json(i, verdict):
+    # case 4: a track grid at 15 um (every fourth case is plotted); case 45:
+    # the reference beam's ground moving, at 30 um (every fifth is verified)
+    case = hunt.run_hunt_case(i)
     assert case["status"] == "ok" and case["non_finite"] == []
-    assert case["verdict"] == "track_grid_resonance" and case["right"]
+    assert case["verdict"] == verdict and case["right"]
     json.dumps(case, allow_nan=False)
 
 

@@ -4,7 +4,9 @@
 ``[40, i]`` (:func:`hunt_case`): a cause of :data:`trackid.hidden.HIDDEN`, in
 7 of 10 cases its size beyond the generator's range (:data:`BEYOND`), half of
 them at 12-60 m/s, half on L = 0.5-1.2 m, a quarter whole trains, and 5, 15 or
-30 um of noise. Each record is fitted and diagnosed, every fourth plotted.
+30 um of noise. Each record is fitted and diagnosed, every fourth plotted,
+every fifth also verified (the forward model with the fitted parameters, and
+its plot: ``trackid verify``).
 Anything but a :class:`~trackid.record.RecordError` is a bug, logged with its
 traceback; a refusal is logged with its reason. The log (``--log``, a JSON line
 per case, appended) also lists the fields of the fit's and the diagnosis'
@@ -73,12 +75,13 @@ def non_finite_fields(doc, path=""):
 
 
 def run_hunt_case(i):
-    """Fit, diagnose and (every fourth) plot case ``i``; a dict for the log."""
+    """Fit, diagnose, plot (every fourth) and verify (every fifth) case ``i``; a dict for the log."""
     import matplotlib.pyplot as plt
 
     from .diagnose import diagnose
     from .diagnose_plot import plot_diagnosis
     from .identify import fit_record
+    from .verify import plot_verify, verify_fit
 
     cause, seed, noise, sizes = hunt_case(i)
     out = {"i": i, "cause": cause, "seed": seed, "sizes": sizes,
@@ -94,6 +97,9 @@ def run_hunt_case(i):
         d = diagnose(fit)
         if i % 4 == 0:
             plt.close(plot_diagnosis(d))
+        if i % 5 == 0:
+            stage = "verify"
+            plt.close(plot_verify(verify_fit(fit, train)))
     except RecordError as exc:
         return {**out, "status": "refused", "stage": stage, "error": str(exc)}
     except Exception:  # noqa: BLE001 - what the hunt is for
