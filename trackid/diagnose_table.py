@@ -19,7 +19,6 @@ Each case is also written as a JSON line to ``--log`` so that a partial run
 can be summarised with ``--summarise LOG``.
 """
 import argparse
-import json
 import sys
 import time
 
@@ -30,7 +29,7 @@ from .hidden import (ALSO_SHOWS, HIDDEN, MEASURED_ON, NOISE_LEVELS, SWITCHED_OFF
                      expected_verdict, hidden_cause_record, size_names)
 from .identify import fit_record
 from .record import RecordError
-from .workers import process_pool
+from .workers import logged_map, read_log
 
 #: The parameter compared with the truth per cause: (reported name, truth name, scale).
 MAIN_PARAMETER = {
@@ -299,8 +298,7 @@ def main(argv=None):
     ap.add_argument("--summarise", metavar="LOG", help="only print the table of a log")
     args = ap.parse_args(argv)
     if args.summarise:
-        with open(args.summarise) as f:
-            print(summarise([json.loads(line) for line in f if line.strip()]))
+        print(summarise(read_log(args.summarise)))
         return 0
     for option, given, known in (("--noise", args.noise, NOISE_LEVELS),
                                  ("--causes", args.causes, HIDDEN)):
@@ -311,13 +309,10 @@ def main(argv=None):
     jobs = [(c, s, n, sizes) for n in args.noise.split(",")
             for s in range(args.first_seed, args.first_seed + args.cases) for c in args.causes.split(",")]
     done = []
-    with open(args.log, "a") as log, process_pool(args.jobs) as pool:
-        for case in pool.map(run_case, *zip(*jobs)):
-            done.append(case)
-            log.write(json.dumps(case, default=float) + "\n")
-            log.flush()
-            print(f"{case['noise']} {case['cause']:<22} seed {case['seed']:<3} -> {case['verdict']}",
-                  file=sys.stderr)
+    for case in logged_map(run_case, jobs, workers=args.jobs, log_path=args.log):
+        done.append(case)
+        print(f"{case['noise']} {case['cause']:<22} seed {case['seed']:<3} -> {case['verdict']}",
+              file=sys.stderr)
     print(summarise(done))
     return 0
 

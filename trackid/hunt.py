@@ -17,7 +17,6 @@ nothing that the noise leaves visible.
 """
 import argparse
 import collections
-import json
 import math
 import sys
 import time
@@ -27,7 +26,7 @@ import numpy as np
 
 from .hidden import HIDDEN, expected_verdict, hidden_cause_record
 from .record import RecordError
-from .workers import process_pool
+from .workers import logged_map, read_log
 
 #: The noise levels drawn from: those of trackid.hidden.NOISE_LEVELS and twice the harder.
 NOISES = ("5um", "15um", {"white_m": 30e-6, "hum_m": 10e-6, "quantum_m": 5e-6})
@@ -143,18 +142,15 @@ def main(argv=None):
     ap.add_argument("--summarise", metavar="LOG", help="only print the summary of a log")
     args = ap.parse_args(argv)
     if args.summarise:
-        with open(args.summarise) as f:
-            print(summarise([json.loads(line) for line in f if line.strip()]))
+        print(summarise(read_log(args.summarise)))
         return 0
     done = []
     t0 = time.perf_counter()
-    with open(args.log, "a") as log, process_pool(args.jobs) as pool:
-        for case in pool.map(run_hunt_case, range(args.first, args.first + args.cases)):
-            done.append(case)
-            log.write(json.dumps(case, default=float) + "\n")
-            log.flush()
-            print(f"[{len(done)}/{args.cases} {time.perf_counter() - t0:.0f} s] case {case['i']} "
-                  f"{case['cause']}: {case['status']}", file=sys.stderr)
+    jobs = [(i,) for i in range(args.first, args.first + args.cases)]
+    for case in logged_map(run_hunt_case, jobs, workers=args.jobs, log_path=args.log):
+        done.append(case)
+        print(f"[{len(done)}/{args.cases} {time.perf_counter() - t0:.0f} s] case {case['i']} "
+              f"{case['cause']}: {case['status']}", file=sys.stderr)
     print(summarise(done))
     return 0
 

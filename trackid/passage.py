@@ -443,9 +443,9 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
     Where the peaks at the default height match no pattern, or one that
     leaves a bogie out, the candidates are that match, the pattern of the
     peaks detected down to ``LIGHT_VEHICLE_RELATIVE_HEIGHT`` of the tall ones
-    (where those match nothing, down to ``FALLBACK_MIN_SNR`` noise levels too:
-    ``FALLBACK_PEAK_OPTIONS``)
-    (light vehicles behind a heavy one) and the train's template, and the one
+    (light vehicles behind a heavy one; where those match nothing, down to
+    ``FALLBACK_MIN_SNR`` noise levels too: ``FALLBACK_PEAK_OPTIONS``) and the
+    train's template, and the one
     whose lines explain most of the record wins (:func:`template_explained`;
     the first of equals). When none is found, the refusal of the lightest
     smoothing at the default height is raised.

@@ -8,6 +8,7 @@ BLAS thread each. Every worker of :func:`process_pool` keeps its share of the
 cores (threadpoolctl sets the limit inside the running process, which an
 environment variable cannot once numpy is loaded).
 """
+import json
 import os
 from concurrent.futures import ProcessPoolExecutor
 
@@ -36,3 +37,20 @@ def process_pool(workers, *, mp_context=None):
     threads = max(1, available_cores() // workers)
     return ProcessPoolExecutor(max_workers=workers, mp_context=mp_context,
                                initializer=_share_cores, initargs=(threads,))
+
+
+def logged_map(fn, jobs, *, workers, log_path):
+    """``fn(*job)`` for each job on ``workers`` processes, in order, each result
+    appended to the JSON-lines log ``log_path`` as it arrives (so that a run
+    cut short keeps what finished); yields the results."""
+    with open(log_path, "a") as log, process_pool(workers) as pool:
+        for result in pool.map(fn, *zip(*jobs)):
+            log.write(json.dumps(result, default=float) + "\n")
+            log.flush()
+            yield result
+
+
+def read_log(path):
+    """The results of a JSON-lines log written by :func:`logged_map`."""
+    with open(path) as f:
+        return [json.loads(line) for line in f if line.strip()]
