@@ -1,4 +1,6 @@
 """Axle detection, pattern matching and the joint passage of several sensors."""
+import re
+
 import numpy as np
 import pytest
 
@@ -322,3 +324,31 @@ def test_the_peaks_of_light_vehicles_win_over_a_template_that_turns_the_train(ca
     assert p.direction == "forward" and p.matched_as == "axles"
     assert P.template_explained(t, z, None, p) > P.template_explained(t, z, None, template)
     assert p.axle_times()[0] == pytest.approx(15.0 / 21.33, abs=2e-3)
+
+
+def test_a_record_refused_for_its_ringing_says_so_and_what_to_do():
+    # hunt case 291: a 2.2 mm dip under a whole Re 460 train rings at 74 Hz,
+    # three or four maxima per wheel; no pattern matches, but the known speed does
+    from trackid.hidden import hidden_cause_record
+    from trackid.identify import fit_record
+    rec, train, truth = hidden_cause_record("dipped_joint", seed=83140, noise="5um",
+                                            sizes={"L_m": 0.55, "vehicles": 99, "dip_mm": 2.2})
+    with pytest.raises(RecordError) as refused:
+        fit_record(rec, train)
+    ringing = re.search(r"(\d+) peaks for 20 axles, half of them at most \d+ ms apart: "
+                        r"a ringing near (\d+) Hz", str(refused.value))
+    assert int(ringing[1]) > 40 and float(ringing[2]) == pytest.approx(truth["frequency_hz"], rel=0.1)
+    assert "give it (trackid fit --speed M/S)" in str(refused.value)
+    fit = fit_record(rec, train, speed_m_s=truth["speed_m_s"])
+    assert fit.passage.speed_source == "given"
+    assert any("does not describe this record" in w for w in fit.warnings)
+
+
+def test_refusal_hints_name_a_ringing_only_where_peaks_outnumber_axles():
+    one = lambda t: P.AxlePeaks(np.asarray(t, float), np.ones(len(t)), np.ones(len(t)), 1e-6)
+    axles = np.arange(8) * 0.1
+    assert P.refusal_hints(one(axles), 8, speed_given=True) == []
+    assert len(P.refusal_hints(one(axles), 8, speed_given=False)) == 1
+    ringing = np.sort(np.r_[axles, axles + 0.02, axles + 0.04])      # 50 Hz after each axle
+    hint, = P.refusal_hints(one(ringing), 8, speed_given=True)
+    assert "24 peaks for 8 axles" in hint and "ringing near 50 Hz" in hint

@@ -448,7 +448,7 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
     train's template, and the one
     whose lines explain most of the record wins (:func:`template_explained`;
     the first of equals). When none is found, the refusal of the lightest
-    smoothing at the default height is raised.
+    smoothing at the default height is raised, with :func:`refusal_hints`.
     """
     refusal, peaks, passage, explained = _peak_passage(time, z, valid, axle_positions_m,
                                                        **match_options)
@@ -473,9 +473,48 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
                            detect_axle_peaks(time, z, valid, smoothing_s=SMOOTHING_LADDER_S[0]),
                            template))
     if not candidates:
-        raise refusal
+        hints = refusal_hints(detect_axle_peaks(time, z, valid, smoothing_s=SMOOTHING_LADDER_S[0]),
+                              len(axle_positions_m), match_options.get("speed_m_s") is not None)
+        raise RecordError("; ".join([str(refusal)] + hints)) from None
     _, peaks, passage = max(candidates, key=lambda c: c[0])
     return peaks, passage
+
+
+#: Peaks per axle from which a refused record is said to ring (:func:`refusal_hints`).
+RINGING_PEAKS_PER_AXLE = 1.5
+
+
+def refusal_hints(peaks, n_axles, speed_given):
+    """What a user can read from, and do about, a record whose passage is refused.
+
+    A rail that rings as the wheels strike it (a dipped joint, a span closing
+    a void) has more maxima than the train has axles, most of them a period
+    of the ringing apart: the median gap between consecutive peaks is
+    reported as the ringing's frequency. A known speed places the axles
+    without the pattern of the peaks (:func:`match_axle_pattern`).
+
+    Parameters
+    ----------
+    peaks : AxlePeaks
+        The peaks of the lightest smoothing.
+    n_axles : int
+    speed_given : bool
+
+    Returns
+    -------
+    list of str
+    """
+    hints = []
+    tp = np.asarray(peaks.time_s)
+    if tp.size >= max(4, RINGING_PEAKS_PER_AXLE * n_axles):
+        gap = float(np.median(np.diff(tp)))
+        hints.append(f"{tp.size} peaks for {n_axles} axles, half of them at most {1e3 * gap:.0f} ms "
+                     f"apart: a ringing near {1.0 / gap:.0f} Hz (a wheel striking a dip, a rail "
+                     "closing a void) may hide the axle pattern")
+    if not speed_given:
+        hints.append("where the train's speed is known, give it (trackid fit --speed M/S): the "
+                     "axles are then placed at that speed")
+    return hints
 
 
 def _peak_passage(time, z, valid, axle_positions_m, *, peak_options=None, **match_options):
