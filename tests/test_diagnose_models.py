@@ -270,7 +270,7 @@ def test_the_contact_states_end_where_they_end_from_any_start(kind):
     cold = bilinear_support_columns(rel, 0.75, EI, loads_kN=loads, **kw)
     states = {}
     first = bilinear_support_columns(rel, 0.75, EI, loads_kN=loads, states=states, **kw)
-    (shape, found), = states.items()
+    (shape, found), = ((k, v) for k, v in states.items() if k != "inverses")
     assert 0 < found.mean() < 1                       # some points closed, some open
     for start in (found, ~found, np.ones(shape, bool),
                   np.random.default_rng(5).random(shape) > 0.5):
@@ -280,3 +280,27 @@ def test_the_contact_states_end_where_they_end_from_any_start(kind):
             np.testing.assert_array_equal(a, b)
             np.testing.assert_array_equal(a, c)
         np.testing.assert_array_equal(states[shape], found)
+
+
+def test_kept_inverses_serve_the_next_solve_on_the_same_support_to_the_last_bit(monkeypatch):
+    # each pass of the active set meets mostly the sets of contact states of
+    # the pass before, and a fit's step of the void's depth leaves L and the
+    # zone, hence G, as they were: no set is inverted twice
+    from trackid.diagnose import lines
+    rel = whole_train_relative_m(n_axles=8)
+    loads = np.random.default_rng(4).uniform(60.0, 110.0, rel.shape[1])
+    kw = dict(start_m=-1.2, end_m=1.6, loads_kN=loads)
+    inverted, inv = [], np.linalg.inv
+    monkeypatch.setattr(np.linalg, "inv", lambda a: inverted.append(len(a)) or inv(a))
+    states = {}
+    lines.void_columns(rel, 0.75, EI, depth_m=1.5e-3, states=states, **kw)
+    once = sum(inverted)
+    assert once == len(states["inverses"][3]) > 0      # every set inverted once, over all passes
+    inverted.clear()
+    deeper = lines.void_columns(rel, 0.75, EI, depth_m=1.55e-3, states=states, **kw)
+    assert sum(inverted) < 0.5 * once
+    for a, b in zip(deeper, lines.void_columns(rel, 0.75, EI, depth_m=1.55e-3, **kw)):
+        np.testing.assert_array_equal(a, b)
+    inverted.clear()
+    lines.void_columns(rel, 0.8, EI, depth_m=1.55e-3, states=states, **kw)     # another G:
+    assert len(states["inverses"][3]) == sum(inverted) > 0.5 * once             # kept afresh

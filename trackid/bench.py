@@ -210,11 +210,14 @@ def bench_diagnose(repeat=1, vehicles=14):
     print_rows(rows)
 
 
-def bench_void_support(repeat=1, cause="hanging_sleepers", seed=517):
+def bench_void_support(repeat=1, cause="hanging_sleepers", seed=517, sizes=None, noise="5um"):
     """Diagnose one hidden-cause record (default hanging-sleeper seed 517: 2.2 mm
-    under 5 sleepers, ringing at 6 Hz) and, as baselines, the same with the
-    bilinear supports' active sets started cold (from the uniform rail's
-    contact states at every solve) and then with no void support kept either
+    under 5 sleepers, ringing at 6 Hz; ``sizes`` and ``noise`` as for
+    :func:`trackid.hidden.hidden_cause_record`) and, as baselines, the same
+    with no inverses of the supports kept (every pass of the active set
+    inverts every set of contact states again), then with the bilinear
+    supports' active sets started cold too (from the uniform rail's contact
+    states at every solve) and then with no void support kept either
     (``VOID_SUPPORTS_KEPT`` 0: every finite difference of the void's ringing
     solves its support again)."""
     import json
@@ -225,17 +228,20 @@ def bench_void_support(repeat=1, cause="hanging_sleepers", seed=517):
     from .hidden import hidden_cause_record
     from .identify import fit_record
 
-    record, train, _ = hidden_cause_record(cause, seed=seed)
+    record, train, _ = hidden_cause_record(cause, seed=seed, sizes=sizes, noise=noise)
     fit = fit_record(record, train)
     warm = lines.bilinear_support_columns
     cold = lambda *a, states=None, **kw: warm(*a, **kw)
+    inverse = lines._support_inverse
     runs = {"diagnose": best_of(lambda: diag.diagnose(fit), repeat)}
-    # the void's support is solved in lines, the stiffening's in models: both start cold
-    with mock.patch.object(lines, "bilinear_support_columns", cold), \
-            mock.patch.object(models, "bilinear_support_columns", cold):
-        runs["active sets started cold (baseline)"] = best_of(lambda: diag.diagnose(fit), repeat)
-        with mock.patch.object(models, "VOID_SUPPORTS_KEPT", 0):
-            runs["and no void support kept (baseline)"] = best_of(lambda: diag.diagnose(fit), repeat)
+    with mock.patch.object(lines, "_support_inverse", lambda *a, known=None: inverse(*a[:4])):
+        runs["no inverses kept (baseline)"] = best_of(lambda: diag.diagnose(fit), repeat)
+        # the void's support is solved in lines, the stiffening's in models: both start cold
+        with mock.patch.object(lines, "bilinear_support_columns", cold), \
+                mock.patch.object(models, "bilinear_support_columns", cold):
+            runs["and active sets started cold (baseline)"] = best_of(lambda: diag.diagnose(fit), repeat)
+            with mock.patch.object(models, "VOID_SUPPORTS_KEPT", 0):
+                runs["and no void support kept (baseline)"] = best_of(lambda: diag.diagnose(fit), repeat)
     # the findings, every figure but the times
     findings = [[json.dumps({k: v for k, v in f.to_dict().items() if k != "seconds"}, default=str)
                  for f in d.findings] for _, d in runs.values()]

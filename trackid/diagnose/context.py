@@ -83,8 +83,8 @@ class Context:
         ``replace``.
     contact_states : dict
         The bilinear supports' last contact states on these samples, by
-        model (``states`` of :func:`bilinear_support_columns`); not copied by
-        ``replace``.
+        model, and the inverses of their last support (``states`` of
+        :func:`bilinear_support_columns`); not copied by ``replace``.
     """
 
     t_s: np.ndarray

@@ -132,6 +132,8 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
         same points), and it is updated with the states found. The
         columns do not depend on it unless the active set fails to settle
         from there: then it starts again from the uniform rail's states.
+        It also keeps the inverses of the last support matrix solved
+        (:func:`_known_inverses`).
 
     Returns
     -------
@@ -180,11 +182,13 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
     bend = lambda over, inverse: ((above - below) * depth_m
                                   * (over[inverse.first] @ gvv.T)[inverse.which])[..., None]
 
+    known = _known_inverses(states, gvv, below, above)
+
     def settle(over):
         # the active set from ``over``: the states it settles at and their
         # inverse, or the states of its last pass and None
         for _ in range(max_iterations):
-            inverse = _support_inverse(gvv, over, below, above)
+            inverse = _support_inverse(gvv, over, below, above, known)
             new = _support_apply(inverse, u0[..., None] + bend(over, inverse))[..., 0] > depth_m
             if np.array_equal(new, over):
                 return over, inverse
@@ -197,7 +201,7 @@ def bilinear_support_columns(rel_m, L_m, ei, *, depth_m, start_m, end_m, loads_k
     if inverse is None and kept is not None:       # the kept states did not settle
         over, inverse = settle(cold)
     if inverse is None:        # the last pass moved the states: solve at the new ones
-        inverse = _support_inverse(gvv, over, below, above)
+        inverse = _support_inverse(gvv, over, below, above, known)
     if states is not None:
         states[over.shape] = over
     beta = np.where(over, above, below)
@@ -292,22 +296,48 @@ class SupportInverse(NamedTuple):
     first: np.ndarray       # (u,): the first sample of each set
 
 
-def _support_inverse(gvv, over, below, above):
+def _known_inverses(states, gvv, below, above):
+    """The inverses by set of contact states kept in ``states`` for the
+    support ``gvv``, ``below``, ``above`` (:func:`_support_inverse`); a new
+    empty dict, kept instead, where the support is another or ``states`` None.
+
+    Every pass of the active set and every evaluation of a fit that leaves
+    L and the zone as they were (the void's depth, the loads' second pass)
+    meets mostly sets of states met before.
+    """
+    if states is None:
+        return {}
+    kept = states.get("inverses")
+    if kept is None or kept[1:3] != (below, above) or not np.array_equal(kept[0], gvv):
+        kept = states["inverses"] = (gvv.copy(), below, above, {})
+    return kept[3]
+
+
+def _support_inverse(gvv, over, below, above, known=None):
     """(I + G beta)^-1 of every distinct set of contact states ``over`` (n, nv),
     which of them each sample has, and the first sample of each
     (:class:`SupportInverse`).
 
     The matrix depends on the sample only through its contact states, and
     few samples differ in them (a wheel closes the gap over a handful of
-    points at a time): one inverse per distinct set, all in one call.
+    points at a time): one inverse per distinct set, those not in ``known``
+    (state bytes -> inverse, updated) in one call.
     """
     # rows of states as bytes (np.unique along an axis of booleans is 100 times slower)
     packed = np.ascontiguousarray(np.packbits(over, axis=1))
     _, first, which = np.unique(packed.view(np.dtype((np.void, packed.shape[1])))[:, 0],
                                 return_index=True, return_inverse=True)
-    beta = np.where(over[first], above, below)                         # (u, nv)
-    return SupportInverse(np.linalg.inv(np.eye(gvv.shape[0])[None] + gvv[None] * beta[:, None, :]),
-                          which, first)
+    known = {} if known is None else known
+    keys = [row.tobytes() for row in packed[first]]
+    new = [i for i, key in enumerate(keys) if key not in known]
+    if new:
+        beta = np.where(over[first[new]], above, below)                # (new, nv)
+        solved = np.linalg.inv(np.eye(gvv.shape[0])[None] + gvv[None] * beta[:, None, :])
+        if len(new) == len(keys):
+            known.update(zip(keys, solved))
+            return SupportInverse(solved, which, first)
+        known.update(zip((keys[i] for i in new), solved))
+    return SupportInverse(np.stack([known[key] for key in keys]), which, first)
 
 
 def _support_apply(inverse, rhs):
