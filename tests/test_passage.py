@@ -335,7 +335,7 @@ def test_a_record_refused_for_its_ringing_says_so_and_what_to_do():
                                             sizes={"L_m": 0.55, "vehicles": 99, "dip_mm": 2.2})
     with pytest.raises(RecordError) as refused:
         fit_record(rec, train)
-    ringing = re.search(r"(\d+) peaks for 20 axles, half of them at most \d+ ms apart: "
+    ringing = re.search(r"(\d+) peaks for 20 axles, \d+ ms apart at the median: "
                         r"a ringing near (\d+) Hz", str(refused.value))
     assert int(ringing[1]) > 40 and float(ringing[2]) == pytest.approx(truth["frequency_hz"], rel=0.1)
     assert "give it (trackid fit --speed M/S)" in str(refused.value)

@@ -506,11 +506,11 @@ def refusal_hints(peaks, n_axles, speed_given):
     """
     hints = []
     tp = np.asarray(peaks.time_s)
-    if tp.size >= max(4, RINGING_PEAKS_PER_AXLE * n_axles):
-        gap = float(np.median(np.diff(tp)))
-        hints.append(f"{tp.size} peaks for {n_axles} axles, half of them at most {1e3 * gap:.0f} ms "
-                     f"apart: a ringing near {1.0 / gap:.0f} Hz (a wheel striking a dip, a rail "
-                     "closing a void) may hide the axle pattern")
+    gap = float(np.median(np.diff(tp))) if tp.size >= max(4, RINGING_PEAKS_PER_AXLE * n_axles) else 0.0
+    if gap > 0:
+        hints.append(f"{tp.size} peaks for {n_axles} axles, {1e3 * gap:.0f} ms apart at the median: "
+                     f"a ringing near {1.0 / gap:.0f} Hz (a wheel striking a dip, a rail closing a "
+                     "void) may hide the axle pattern")
     if not speed_given:
         hints.append("where the train's speed is known, give it (trackid fit --speed M/S): the "
                      "axles are then placed at that speed")
