@@ -234,7 +234,7 @@ def bench_void_support(repeat=1, cause="hanging_sleepers", seed=517, sizes=None,
     cold = lambda *a, states=None, **kw: warm(*a, **kw)
     inverse = lines._support_inverse
     runs = {"diagnose": best_of(lambda: diag.diagnose(fit), repeat)}
-    with mock.patch.object(lines, "_support_inverse", lambda *a, known=None: inverse(*a[:4])):
+    with mock.patch.object(lines, "_support_inverse", lambda *a: inverse(*a[:4])):
         runs["no inverses kept (baseline)"] = best_of(lambda: diag.diagnose(fit), repeat)
         # the void's support is solved in lines, the stiffening's in models: both start cold
         with mock.patch.object(lines, "bilinear_support_columns", cold), \
