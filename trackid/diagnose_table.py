@@ -29,7 +29,7 @@ from .hidden import (ALSO_SHOWS, HIDDEN, MEASURED_ON, NOISE_LEVELS, SWITCHED_OFF
                      expected_verdict, hidden_cause_record, size_names)
 from .identify import fit_record
 from .record import RecordError
-from .workers import logged_map, read_log
+from .workers import add_batch_options, run_batch
 
 #: The parameter compared with the truth per cause: (reported name, truth name, scale).
 MAIN_PARAMETER = {
@@ -293,13 +293,8 @@ def main(argv=None):
                     help="hidden parameters set instead of drawn, in the units of their names "
                          "(speed_m_s, L_m, vehicles and those of trackid.hidden.SIZES), e.g. "
                          "acceleration_m_s2=1.5")
-    ap.add_argument("--jobs", type=int, default=1, help="worker processes")
-    ap.add_argument("--log", default="diagnose_table.jsonl", help="JSON line per case (appended)")
-    ap.add_argument("--summarise", metavar="LOG", help="only print the table of a log")
+    add_batch_options(ap, log_default="diagnose_table.jsonl", summary="table")
     args = ap.parse_args(argv)
-    if args.summarise:
-        print(summarise(read_log(args.summarise)))
-        return 0
     for option, given, known in (("--noise", args.noise, NOISE_LEVELS),
                                  ("--causes", args.causes, HIDDEN)):
         unknown = [v for v in given.split(",") if v not in known]
@@ -308,14 +303,8 @@ def main(argv=None):
     sizes = parse_sizes(ap, args.sizes, args.causes.split(","))
     jobs = [(c, s, n, sizes) for n in args.noise.split(",")
             for s in range(args.first_seed, args.first_seed + args.cases) for c in args.causes.split(",")]
-    done = []
-    for case in logged_map(run_case, jobs, workers=args.jobs, log_path=args.log):
-        done.append(case)
-        print(f"{case['noise']} {case['cause']:<22} seed {case['seed']:<3} -> {case['verdict']}",
-              file=sys.stderr)
-    print(summarise(done))
-    return 0
-
+    return run_batch(args, run_case, jobs, summarise=summarise,
+                     describe=lambda c: f"{c['noise']} {c['cause']:<22} seed {c['seed']:<3} -> {c['verdict']}")
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -19,14 +19,13 @@ import argparse
 import collections
 import math
 import sys
-import time
 import traceback
 
 import numpy as np
 
 from .hidden import HIDDEN, expected_verdict, hidden_cause_record
 from .record import RecordError
-from .workers import logged_map, read_log
+from .workers import add_batch_options, run_batch
 
 #: The noise levels drawn from: those of trackid.hidden.NOISE_LEVELS and twice the harder.
 NOISES = ("5um", "15um", {"white_m": 30e-6, "hum_m": 10e-6, "quantum_m": 5e-6})
@@ -137,23 +136,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m trackid.hunt", description=__doc__.split("\n")[0])
     ap.add_argument("--cases", type=int, default=400)
     ap.add_argument("--first", type=int, default=0, help="first case")
-    ap.add_argument("--jobs", type=int, default=1, help="worker processes")
-    ap.add_argument("--log", default="hunt.jsonl", help="JSON line per case (appended)")
-    ap.add_argument("--summarise", metavar="LOG", help="only print the summary of a log")
+    add_batch_options(ap, log_default="hunt.jsonl", summary="summary")
     args = ap.parse_args(argv)
-    if args.summarise:
-        print(summarise(read_log(args.summarise)))
-        return 0
-    done = []
-    t0 = time.perf_counter()
     jobs = [(i,) for i in range(args.first, args.first + args.cases)]
-    for case in logged_map(run_hunt_case, jobs, workers=args.jobs, log_path=args.log):
-        done.append(case)
-        print(f"[{len(done)}/{args.cases} {time.perf_counter() - t0:.0f} s] case {case['i']} "
-              f"{case['cause']}: {case['status']}", file=sys.stderr)
-    print(summarise(done))
-    return 0
-
+    return run_batch(args, run_hunt_case, jobs, summarise=summarise,
+                     describe=lambda c: f"case {c['i']} {c['cause']}: {c['status']}")
 
 if __name__ == "__main__":
     sys.exit(main())

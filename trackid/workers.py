@@ -10,6 +10,8 @@ environment variable cannot once numpy is loaded).
 """
 import json
 import os
+import sys
+import time
 from concurrent.futures import ProcessPoolExecutor
 
 from threadpoolctl import threadpool_limits
@@ -54,3 +56,36 @@ def read_log(path):
     """The results of a JSON-lines log written by :func:`logged_map`."""
     with open(path) as f:
         return [json.loads(line) for line in f if line.strip()]
+
+
+def add_batch_options(ap, *, log_default, summary):
+    """``--jobs``, ``--log`` and ``--summarise`` of a batch run (:func:`run_batch`)
+    on the ``argparse`` parser ``ap``; ``summary`` names what a summary prints."""
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes")
+    ap.add_argument("--log", default=log_default, help="JSON line per case (appended)")
+    ap.add_argument("--summarise", metavar="LOG", nargs="+",
+                    help=f"only print the {summary} of these logs, merged")
+
+
+def run_batch(args, fn, jobs, *, summarise, describe):
+    """A batch run's main: where ``args.summarise`` names logs, print
+    ``summarise`` of their results merged; else ``fn(*job)`` for each job on
+    ``args.jobs`` processes, logged to ``args.log`` (:func:`logged_map`), a
+    progress line (``describe(result)``) on stderr for each, then the summary.
+
+    Returns
+    -------
+    int
+        The exit status, 0.
+    """
+    if args.summarise:
+        print(summarise([r for path in args.summarise for r in read_log(path)]))
+        return 0
+    done = []
+    t0 = time.perf_counter()
+    for result in logged_map(fn, jobs, workers=args.jobs, log_path=args.log):
+        done.append(result)
+        print(f"[{len(done)}/{len(jobs)} {time.perf_counter() - t0:.0f} s] {describe(result)}",
+              file=sys.stderr)
+    print(summarise(done))
+    return 0
