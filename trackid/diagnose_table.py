@@ -16,7 +16,7 @@ quadrature (sqrt(rms^2 - rms_twin^2)), by less than the cause's extension
 must explain (``Model.min_explained`` noise levels). For clean records the correct verdict is ``none``; the share of
 other verdicts is the false-discovery rate.
 Each case is also written as a JSON line to ``--log`` so that a partial run
-can be summarised with ``--summarise LOG``.
+can be summarised with ``--summarise LOG [LOG ...]`` (the logs merged).
 """
 import argparse
 import sys

@@ -11,9 +11,9 @@ Anything but a :class:`~trackid.record.RecordError` is a bug, logged with its
 traceback; a refusal is logged with its reason. The log (``--log``, a JSON line
 per case, appended) also lists the fields of the fit's and the diagnosis'
 documents that are not finite numbers, which JSON has no room for.
-``--summarise LOG`` prints the counts, the refusals and bugs and the diagnosis'
-cost. Verdicts are logged for orientation only: a size beyond a range may hide
-nothing that the noise leaves visible.
+``--summarise LOG [LOG ...]`` prints the counts, the refusals and bugs and the
+diagnosis' cost of the logs merged. Verdicts are logged for orientation only:
+a size beyond a range may hide nothing that the noise leaves visible.
 """
 import argparse
 import collections
