@@ -303,8 +303,10 @@ def main(argv=None):
     sizes = parse_sizes(ap, args.sizes, args.causes.split(","))
     jobs = [(c, s, n, sizes) for n in args.noise.split(",")
             for s in range(args.first_seed, args.first_seed + args.cases) for c in args.causes.split(",")]
-    return run_batch(args, run_case, jobs, summarise=summarise,
-                     describe=lambda c: f"{c['noise']} {c['cause']:<22} seed {c['seed']:<3} -> {c['verdict']}")
+    return run_batch(
+        args, run_case, jobs, summarise=summarise,
+        describe=lambda c: f"{c['noise']} {c['cause']:<22} seed {c['seed']:<3} -> {c['verdict']}")
+
 
 if __name__ == "__main__":
     sys.exit(main())
