@@ -142,5 +142,6 @@ def main(argv=None):
     return run_batch(args, run_hunt_case, jobs, summarise=summarise,
                      describe=lambda c: f"case {c['i']} {c['cause']}: {c['status']}")
 
+
 if __name__ == "__main__":
     sys.exit(main())
