@@ -25,6 +25,9 @@ def test_fit_examples_end_to_end_writes_valid_json_and_plot(tmp_path, capsys, zo
     table = capsys.readouterr().out
     assert "wheel load [kN]" in table and "k_r [kN/mm]" in table
     doc = json.loads(out.read_text())
+    # the solver's line says first what the JSON's flag says
+    said = "solver   converged in" if doc["solver"]["converged"] else "solver   NOT converged in"
+    assert said in table and doc["solver"]["status"] in table
     assert doc["schema"] == "trackid.fit/1" and doc["train"] == "RBDe560"
     assert {"speed_m_s", "acceleration_m_s2", "direction", "axles", "groups", "summary"} <= set(doc)
     assert len(doc["axles"]) == 12 and len(doc["groups"]) == 3

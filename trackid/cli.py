@@ -85,7 +85,8 @@ def format_fit(result):
         lines.append("  'alone': the same group fitted from its channel by itself")
     lines.append(f"  EI = {result.ei * 1e-6:.2f} MN m2, k_r = 8EI/L^3, k = 4EI/L^4, "
                  f"sleeper spacing a = {a:.2f} m, windows +-{result.window_multiple:.2f} L")
-    lines.append(f"solver   {result.solver_status} in {result.iterations} iterations")
+    lines.append(f"solver   {'converged' if result.converged else 'NOT converged'} in "
+                 f"{result.iterations} iterations (casadi: {result.solver_status})")
     lines += [f"note     {n}" for n in result.notes]
     lines += [f"WARNING  {w}" for w in result.warnings]
     return "\n".join(lines)
