@@ -71,7 +71,7 @@ def bench_fit(repeat=5):
         np.flatnonzero(np.isin(p.axle_order, g.axles))))])
     win = build_windows(rec.time, [(z, usable, 0.0)], p, L_g[groups], res.window_multiple)
     kin = (0.0, p.speed_m_s, p.acceleration_m_s2)
-    t_lin, (F_lin, zv_lin, _) = best_of(
+    t_lin, _ = best_of(
         lambda: linear_solution(win, groups, L_g, res.ei, kin), repeat)
     L0 = L_g * 1.03    # a start 3 % off in L, as the grid search leaves it
     F0, zv0, _ = linear_solution(win, groups, L0, res.ei, kin)

@@ -87,10 +87,6 @@ class Record:
                 f"{self.source}: no channel {name!r}; the record has {', '.join(self.channels)}")
         return name
 
-    def with_notes(self, *notes):
-        """A copy with ``notes`` appended."""
-        return replace(self, notes=self.notes + tuple(notes))
-
     def inverted(self, name=None):
         """A copy with the sign of channel ``name`` (all channels if None) flipped,
         for sensors that count downward as negative."""

@@ -1,7 +1,7 @@
 """Check a fitted answer against the forward model (``trackid verify``).
 
 The static fit of Eq. (10) gives wheel loads, L, z_void and the passage
-kinematics. :func:`verify_record` runs the dynamic one-beam model of
+kinematics. :func:`verify_fit` runs the dynamic one-beam model of
 Eq. (1)-(6) with those parameters (foundation modulus k = 4 EI / L^4 from the
 fitted L, the track mass and damping of a named parameter set, a void zone of
 the fitted depth where the fit found one), samples it at the sensor like the
@@ -151,34 +151,6 @@ def forward_track(fit, *, channel=None, params="paper-table1", void_length_m=VOI
     return track, {**p, "void": void}
 
 
-def verify_record(record, train, *, fit=None, params="paper-table1",
-                  void_length_m=VOID_LENGTH_DEFAULT_M, dt=2e-4, dx=0.05, **fit_options):
-    """Fit a record (Eq. 10), simulate it with the fitted parameters, compare.
-
-    Parameters
-    ----------
-    record : trackid.record.Record
-    train : trackid.trains.Train
-    fit : trackid.identify.FitResult, optional
-        An existing fit of ``record``; fitted here otherwise with ``fit_options``.
-    params : str or dict
-        Track mass and damping of the forward model.
-    void_length_m : float
-        Void zone length when the fit finds a void [m].
-    dt, dx : float
-        Time step [s] and mesh size [m] of the forward model.
-
-    Returns
-    -------
-    VerifyResult
-        Of the fit's first channel (:func:`verify_fit` checks any).
-    """
-    from .identify import fit_record
-
-    fit = fit or fit_record(record, train, **fit_options)
-    return verify_fit(fit, train, params=params, void_length_m=void_length_m, dt=dt, dx=dx)
-
-
 def verify_fit(fit, train, *, channel=None, params="paper-table1",
                void_length_m=VOID_LENGTH_DEFAULT_M, dt=2e-4, dx=0.05):
     """Simulate one channel of a fit with its fitted parameters and compare.
@@ -192,8 +164,12 @@ def verify_fit(fit, train, *, channel=None, params="paper-table1",
     train : trackid.trains.Train
     channel : str, optional
         Default the fit's first.
-    params, void_length_m, dt, dx
-        As for :func:`verify_record`.
+    params : str or dict
+        Track mass and damping of the forward model.
+    void_length_m : float
+        Void zone length when the fit finds a void [m].
+    dt, dx : float
+        Time step [s] and mesh size [m] of the forward model.
 
     Returns
     -------
