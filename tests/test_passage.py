@@ -352,3 +352,40 @@ def test_refusal_hints_name_a_ringing_only_where_peaks_outnumber_axles():
     ringing = np.sort(np.r_[axles, axles + 0.02, axles + 0.04])      # 50 Hz after each axle
     hint, = P.refusal_hints(one(ringing), 8, speed_given=True)
     assert "24 peaks for 8 axles" in hint and "ringing near 50 Hz" in hint
+
+
+def test_maxima_that_swing_through_the_rest_line_are_ringing_not_axles():
+    # an axle's basin lifts the rail by 4.3 % of its depth at most (Eq. 9);
+    # a ringing rail swings as far above its rest as below it
+    t = np.linspace(0.0, 2.0, 4001)
+    basin = lambda t0: np.exp(-((t - t0) / 0.02) ** 2) * 1e-3
+    ring = np.where(t > 1.2, 0.6e-3 * np.cos(2 * np.pi * 8.0 * (t - 1.2)), 0.0)
+    two = lambda t0: P.Passage("forward", np.arange(2), np.array([0.0, 4.0]), t0, 20.0, 0.0,
+                               np.full(2, np.nan), 0.0, "pattern")
+    peaks = P.detect_axle_peaks(t, 0.2e-3 + basin(0.5) + basin(0.7) + ring)  # an offset rest
+    rings = peaks.rings(two(0.5))
+    at = lambda t0: rings[np.argmin(np.abs(peaks.time_s - t0))]
+    assert not at(0.5)        # (the last wheel's, the ringing right after it, says rings)
+    assert all(at(1.2 + k / 8.0) for k in range(1, 6))
+    # where the record holds no rest before the train, nothing is said to ring
+    assert not peaks.rings(two(0.41)).any()
+
+
+def test_a_rail_that_rings_on_after_the_train_is_fitted_at_its_known_speed():
+    # hunt case 486: a 4.7 mm void 5.4 m long rings at +-5 mm and 10 Hz after
+    # the last wheel, five maxima as tall as the axles' that no axle explains;
+    # refused, with its speed given too, until they were taken for a ringing
+    # (only where nothing else matches: void seed 32 keeps its speed, above)
+    from trackid.hidden import hidden_cause_record
+    from trackid.hunt import hunt_case
+    from trackid.identify import fit_record
+    cause, seed, noise, sizes = hunt_case(486)
+    rec, train, truth = hidden_cause_record(cause, seed=seed, noise=noise, sizes=sizes)
+    with pytest.raises(RecordError, match="give it"):
+        fit_record(rec, train)
+    fit = fit_record(rec, train, speed_m_s=truth["speed_m_s"])
+    assert fit.passage.n_matched == train.n_axles and fit.passage.ringing_peaks >= 4
+    assert any("taken for a ringing rail" in n for n in fit.notes)
+    peaks = P.detect_axle_peaks(rec.time, rec.channels["deflection"])
+    after = peaks.time_s > fit.passage.axle_times().max() + 0.05
+    assert after.sum() >= 4 and peaks.rings(fit.passage)[after].all()

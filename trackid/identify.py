@@ -942,6 +942,9 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
     contradicted = [] if direction is None else direction_warnings(
         {c: (passages[c], either_way(c)) for c in names}, train.id)
     notes = list(record.notes) + spiked
+    notes += [f"{c}: {passages[c].ringing_peaks} maxima as tall as the axles' that no axle "
+              "explains swing through the rest line: taken for a ringing rail (a long void's "
+              "span), not for axles" for c in names if passages[c].ringing_peaks]
     if len(names) > 1:
         depth = {c: basin_depth(*data[c]) for c in names}
         _agree_on_direction(passages, depth, match, notes)

@@ -34,6 +34,14 @@ MATCH_TOLERANCE_M = 0.6
 #: disturbance where a wheel closes a void, up to about 2 m ahead of the axle
 #: (seeds/000 Fig. 5a and 9a), are tolerated.
 UNEXPLAINED_DISTANCE_M = 2.5
+#: A maximum whose deeper side falls below the rest line by more than this
+#: share of its height above it is a rail swinging through its rest, not an
+#: axle: no train's static line lifts the rail by more than e^-pi = 4.3 % of
+#: a basin (Eq. 9). A voided span rings so after the last wheel, at +-5 mm
+#: and 4-10 Hz, the generator's 5.3 m voids of the crash hunt (cases 250, 486).
+RINGING_UPLIFT_SHARE = 0.5
+#: Samples before the train from which the rest line is taken.
+MIN_REST_SAMPLES = 50
 
 #: Axles each side of a hypothesis' anchor on which it is first scored.
 _LOCAL_AXLES = 4
@@ -65,12 +73,34 @@ class AxlePeaks:
         Peak prominence [m].
     noise_m : float
         Robust estimate of the white-noise level of the record [m].
+    base_m : numpy.ndarray, optional
+        The deeper of the troughs each side of each peak, down to its
+        neighbours (or the record's ends), in the smoothed record [m].
+    smoothed : tuple of numpy.ndarray, optional
+        The smoothed record the peaks were found on: time [s], deflection [m].
     """
 
     time_s: np.ndarray
     height_m: np.ndarray
     prominence_m: np.ndarray
     noise_m: float
+    base_m: np.ndarray = None
+    smoothed: tuple = None
+
+    def rings(self, passage):
+        """Which peaks swing through the rest line by ``RINGING_UPLIFT_SHARE``
+        of their height: maxima of a ringing rail, not axles. The rest line is
+        the smoothed record's median before the train of ``passage`` arrives
+        (:func:`zero_line_sides`); with fewer than ``MIN_REST_SAMPLES`` there,
+        no peak is said to ring."""
+        if self.smoothed is None:
+            return np.zeros(self.time_s.size, bool)
+        t, zs = self.smoothed
+        before, _ = zero_line_sides(zs, passage.relative_positions(t))
+        if before.sum() < MIN_REST_SAMPLES:
+            return np.zeros(self.time_s.size, bool)
+        rest = float(np.median(zs[before]))
+        return rest - self.base_m > RINGING_UPLIFT_SHARE * (self.height_m - rest)
 
 
 @dataclass(frozen=True)
@@ -110,6 +140,10 @@ class Passage:
         pattern matched and the train's elastic lines were correlated with
         the record (:func:`match_train_template`; no peak is matched and
         ``timing_rms_m`` is NaN).
+    ringing_peaks : int
+        Maxima as tall as the axles' that no axle explains, left out as a
+        ringing rail's (:meth:`AxlePeaks.rings`; :func:`find_passage`'s last
+        resort).
     """
 
     direction: str
@@ -123,6 +157,7 @@ class Passage:
     speed_source: str
     ambiguous_direction: bool = False
     matched_as: str = "axles"
+    ringing_peaks: int = 0
 
     @property
     def n_matched(self):
@@ -354,8 +389,11 @@ def detect_axle_peaks(time, z, valid=None, *, smoothing_s=0.0025, min_relative_p
     height = zs[idx] - np.percentile(zs, 5)
     keep &= height >= min_relative_height * np.percentile(height[keep], 90)
     idx, prom = idx[keep], prom[keep]
+    # the troughs between neighbouring peaks (and the record's ends)
+    troughs = np.minimum.reduceat(zs, np.r_[0, idx])      # find_peaks' idx are > 0
+    base = np.minimum(troughs[:-1], troughs[1:])
     times = np.array([_refine_peak_time(time, zf, i, max(3, 2 * width)) for i in idx])
-    return AxlePeaks(times, zf[idx], prom, sigma)
+    return AxlePeaks(times, zf[idx], prom, sigma, base, (np.asarray(time, float), zs))
 
 
 def _bridged(time, z, valid):
@@ -447,8 +485,11 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
     ``FALLBACK_MIN_SNR`` noise levels too: ``FALLBACK_PEAK_OPTIONS``) and the
     train's template, and the one
     whose lines explain most of the record wins (:func:`template_explained`;
-    the first of equals). When none is found, the refusal of the lightest
-    smoothing at the default height is raised, with :func:`refusal_hints`.
+    the first of equals). When none is found, the peaks are matched once
+    more with the maxima that swing through the rest line
+    (:meth:`AxlePeaks.rings`) not counted against a match; failing that, the
+    refusal of the lightest smoothing at the default height is raised, with
+    :func:`refusal_hints`.
     """
     refusal, peaks, passage, explained = _peak_passage(time, z, valid, axle_positions_m,
                                                        **match_options)
@@ -473,6 +514,14 @@ def find_passage(time, z, valid, axle_positions_m, **match_options):
                            detect_axle_peaks(time, z, valid, smoothing_s=SMOOTHING_LADDER_S[0]),
                            template))
     if not candidates:
+        # the last resort: a long void's span rings on after the train,
+        # swinging through its rest with maxima as tall as the axles'. Only
+        # here: elsewhere their refusal keeps a ringing matched at a wrong
+        # speed out (void seed 32 of the hidden-cause records: 31.6 m/s for 28.8)
+        _, peaks, passage, explained = _peak_passage(time, z, valid, axle_positions_m,
+                                                     ringing_excused=True, **match_options)
+        if passage is not None and explained is None:
+            return peaks, passage
         hints = refusal_hints(detect_axle_peaks(time, z, valid, smoothing_s=SMOOTHING_LADDER_S[0]),
                               len(axle_positions_m), match_options.get("speed_m_s") is not None)
         raise RecordError("; ".join([str(refusal)] + hints)) from None
@@ -928,12 +977,12 @@ def axle_passage_from_bogies(centre_passage, axle_positions_m, centres, group):
     peak = np.where(single, centre_peak[group], np.nan)[order]
     return Passage(p.direction, order, u[order] - u.min(), t_ref, float(v),
                    p.acceleration_m_s2, peak, p.timing_rms_m, p.speed_source,
-                   p.ambiguous_direction, "bogies")
+                   p.ambiguous_direction, "bogies", p.ringing_peaks)
 
 
 def match_axle_pattern(peaks, axle_positions_m, *, record_span_s, speed_m_s=None,
                        source="<record>", train_name="the train",
-                       tolerance_m=MATCH_TOLERANCE_M, direction=None):
+                       tolerance_m=MATCH_TOLERANCE_M, direction=None, ringing_excused=False):
     """Match detected peaks to the train's axle pattern.
 
     Every pair of consecutive peaks paired with every pair of consecutive axles
@@ -958,6 +1007,9 @@ def match_axle_pattern(peaks, axle_positions_m, *, record_span_s, speed_m_s=None
         Largest distance between a peak and the axle it is matched to [m].
     direction : {"forward", "reverse"}, optional
         Known direction (e.g. from the other sensors of the same passage).
+    ringing_excused : bool
+        Peaks that no axle explains do not count against the match where
+        they swing through the rest line (:meth:`AxlePeaks.rings`).
 
     Returns
     -------
@@ -996,8 +1048,7 @@ def match_axle_pattern(peaks, axle_positions_m, *, record_span_s, speed_m_s=None
     direction, order, offsets, n_match, rms, t_ref, v, a, matched = candidates[0]
     passage = Passage(direction, order, offsets, t_ref, v, a, matched, rms,
                       "given" if speed_m_s is not None else "pattern", ambiguous)
-    _check_match(passage, peaks, n, record_span_s, source, train_name)
-    return passage
+    return _check_match(passage, peaks, n, record_span_s, source, train_name, ringing_excused)
 
 
 def _best_hypothesis(tp, offsets, speed, tol):
@@ -1120,7 +1171,9 @@ def _check_within_record(times, span, source, what):
             f"{span[0]:.3f}..{span[1]:.3f} s ({what})")
 
 
-def _check_match(passage, peaks, n, span, source, train_name):
+def _check_match(passage, peaks, n, span, source, train_name, ringing_excused):
+    """``passage``, with the ringing peaks it leaves out counted, or the refusal
+    of a match that misses axles or leaves strong peaks unexplained."""
     times = passage.axle_times()
     found = ", ".join(f"{t:.3f}" for t in peaks.time_s[:12])
     if len(peaks.time_s) > 12:
@@ -1139,6 +1192,8 @@ def _check_match(passage, peaks, n, span, source, train_name):
     matched = np.isin(peaks.time_s, passage.peak_time_s)
     dist = (peaks.time_s[:, None] - times[None, :]) * passage.speed_m_s
     strong = ~matched & (peaks.height_m >= 0.5 * np.median(peaks.height_m[matched]))
+    ringing = strong & peaks.rings(passage) if ringing_excused else np.zeros_like(strong)
+    strong &= ~ringing
     beyond = strong & ((dist.max(axis=1) < -UNEXPLAINED_DISTANCE_M)
                        | (dist.min(axis=1) > UNEXPLAINED_DISTANCE_M))
     between = strong & ~beyond & (np.min(np.abs(dist), axis=1) > UNEXPLAINED_DISTANCE_M)
@@ -1149,6 +1204,7 @@ def _check_match(passage, peaks, n, span, source, train_name):
             raise RecordError(
                 f"{source}: record does not match the train: {sel.sum()} strong peaks "
                 f"{what_kind} (t = {at} s) are not explained by any axle ({what})")
+    return replace(passage, ringing_peaks=int(ringing.sum()))
 
 
 def group_axles(train, passage, grouping):
