@@ -1,4 +1,4 @@
-"""Process pools for batch work (survey, void fits, the diagnosis table).
+"""Process pools and logged batch runs (survey, void fits, the diagnosis table, the crash hunt).
 
 numpy's BLAS (OpenBLAS) starts as many threads as there are cores in every
 process, so two workers on two cores run four threads that spin against each
