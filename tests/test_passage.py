@@ -386,6 +386,7 @@ def test_a_rail_that_rings_on_after_the_train_is_fitted_at_its_known_speed():
     fit = fit_record(rec, train, speed_m_s=truth["speed_m_s"])
     assert fit.passage.n_matched == train.n_axles and fit.passage.ringing_peaks >= 4
     assert any("taken for a ringing rail" in n for n in fit.notes)
+    assert fit.to_dict()["pattern_match"]["ringing_peaks_left_out"] == fit.passage.ringing_peaks
     peaks = P.detect_axle_peaks(rec.time, rec.channels["deflection"])
     after = peaks.time_s > fit.passage.axle_times().max() + 0.05
     assert after.sum() >= 4 and peaks.rings(fit.passage)[after].all()

@@ -660,7 +660,9 @@ class FitResult:
                               # none for a template match: no peak is timed
                               "timing_rms_m": finite_or_none(p.timing_rms_m),
                               "direction_ambiguous": bool(p.ambiguous_direction),
-                              "matched_as": p.matched_as},
+                              "matched_as": p.matched_as,
+                              # maxima of a rail ringing on after the train (passage.AxlePeaks.rings)
+                              "ringing_peaks_left_out": p.ringing_peaks},
             "axles": [{"index": x.index, "vehicle": x.vehicle, "time_s": x.time_s,
                        "wheel_load_kN": x.wheel_load_N * 1e-3,
                        "wheel_load_se_kN": x.wheel_load_se_N * 1e-3,
