@@ -49,3 +49,6 @@ def test_a_batch_run_logs_reports_progress_and_summarises_merged_logs(tmp_path, 
     assert run_batch(_batch(["--summarise", str(log), str(other)]), None, [], summarise=_summary,
                      describe=None) == 0
     assert capsys.readouterr().out == "3 results, sum 35\n"
+    with pytest.raises(SystemExit, match="no log at .*absent.jsonl"):
+        run_batch(_batch(["--summarise", str(log), str(tmp_path / "absent.jsonl")]), None, [],
+                  summarise=_summary, describe=None)

@@ -79,6 +79,9 @@ def run_batch(args, fn, jobs, *, summarise, describe):
         The exit status, 0.
     """
     if args.summarise:
+        missing = [path for path in args.summarise if not os.path.isfile(path)]
+        if missing:
+            raise SystemExit(f"--summarise: no log at {', '.join(missing)}")
         print(summarise([r for path in args.summarise for r in read_log(path)]))
         return 0
     done = []
