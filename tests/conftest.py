@@ -1,16 +1,14 @@
 import os
 
 import pytest
-from threadpoolctl import threadpool_limits
 
 from trackid import trains
-from trackid.workers import available_cores
+from trackid.workers import share_cores
 
 if os.environ.get("PYTEST_XDIST_WORKER_COUNT"):
     # the suite's test processes share the cores: each keeps its share of
     # BLAS threads (trackid.workers says why)
-    _blas_limit = threadpool_limits(
-        limits=max(1, available_cores() // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
+    share_cores(int(os.environ["PYTEST_XDIST_WORKER_COUNT"]))
 
 
 @pytest.fixture(scope="session")

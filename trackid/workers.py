@@ -27,18 +27,19 @@ def available_cores():
         return os.cpu_count() or 1
 
 
-def _share_cores(threads):
+def share_cores(workers):
+    """Limit this process, one of ``workers`` side by side, to
+    ``available_cores() // workers`` BLAS threads (at least one), for its lifetime."""
     # a spawned worker has not loaded numpy yet: load its BLAS, then limit it
     import numpy  # noqa: F401
-    _limits.append(threadpool_limits(limits=threads))
+    _limits.append(threadpool_limits(limits=max(1, available_cores() // workers)))
 
 
 def process_pool(workers, *, mp_context=None):
-    """A ``ProcessPoolExecutor`` of ``workers`` processes, each with
-    ``available_cores() // workers`` BLAS threads (at least one)."""
-    threads = max(1, available_cores() // workers)
+    """A ``ProcessPoolExecutor`` of ``workers`` processes, each keeping its
+    share of the cores (:func:`share_cores`)."""
     return ProcessPoolExecutor(max_workers=workers, mp_context=mp_context,
-                               initializer=_share_cores, initargs=(threads,))
+                               initializer=share_cores, initargs=(workers,))
 
 
 def logged_map(fn, jobs, *, workers, log_path):
