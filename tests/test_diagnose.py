@@ -66,6 +66,28 @@ def test_clean_record_has_no_cause():
     assert any(n.startswith("fits worse than no void") for n in void.notes)
 
 
+def blas_threads():
+    from threadpoolctl import threadpool_info
+
+    return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+
+
+def test_the_fits_run_on_one_blas_thread_and_leave_the_process_as_it_was():
+    from threadpoolctl import threadpool_limits
+
+    record, train, _ = hidden_cause_record("speed_change", seed=1)
+    fit = fit_record(record, train)
+    during = []
+    # two threads, whatever share of the cores this test process keeps
+    with threadpool_limits(limits=2, user_api="blas"):
+        diagnose(fit, causes=("speed_change",), holdout=False,
+                 progress=lambda line: during.append(blas_threads()))
+        assert blas_threads() == {2}
+        diagnose(fit, causes=("speed_change",), holdout=False, blas_threads=None,
+                 progress=lambda line: during.append(blas_threads()))
+    assert during == [{1}, {2}]
+
+
 def test_a_finding_beats_the_base_in_rms_bic_and_held_out_bogies():
     record, train, truth = hidden_cause_record("speed_change", seed=2)
     d = diagnose(fit_record(record, train), causes=("speed_change", "baseline_drift"))

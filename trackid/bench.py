@@ -182,13 +182,15 @@ def bench_diagnose(repeat=1, vehicles=14):
     """Diagnose a whole train's hidden-cause record (void seed 300: an ICE 1,
     56 axles at 31.7 m/s, 2400 Hz, with ``vehicles=14``) and, as the baseline,
     the same with every refinement made on all samples (``COARSE_AXLES``
-    infinite: no spread bogies)."""
+    infinite: no spread bogies) and with BLAS at the process's threads
+    (``blas_threads=None``) instead of one."""
     from unittest import mock
 
     from . import diagnose as diag
     from .diagnose import fitting
     from .hidden import hidden_cause_record
     from .identify import fit_record
+    from threadpoolctl import threadpool_info
 
     record, train, truth = hidden_cause_record("void_zone", seed=300, sizes={"vehicles": vehicles})
     fit = fit_record(record, train)
@@ -196,6 +198,8 @@ def bench_diagnose(repeat=1, vehicles=14):
     t_spread, d = best_of(lambda: diag.diagnose(fit), repeat)
     with mock.patch.object(fitting, "COARSE_AXLES", np.inf):
         t_all, every = best_of(lambda: diag.diagnose(fit), repeat)
+    t_threads, threaded = best_of(lambda: diag.diagnose(fit, blas_threads=None), repeat)
+    threads = max(i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas")
     depth = lambda x: x.finding("void_zone").parameters["z_void_mm"]
     rms = [(f.rms_after_mm, every.finding(f.cause).rms_after_mm) for f in d.findings]
     rows = [("record", f"void seed 300, {train.id}: {train.n_axles} axles, {record.time.size} samples, "
@@ -204,6 +208,11 @@ def bench_diagnose(repeat=1, vehicles=14):
             ("diagnose, all samples (baseline)", f"{t_all:.1f} s (void {every.finding('void_zone').seconds:.1f} s)"),
             ("ratio all samples / spread bogies", f"{t_all / t_spread:.2f}"),
             ("same verdict", str(d.verdict == every.verdict)),
+            (f"diagnose, BLAS at {threads} threads (baseline)", f"{t_threads:.1f} s"),
+            ("ratio BLAS threads / one thread", f"{t_threads / t_spread:.2f}"),
+            ("same verdict, largest RMS change",
+             f"{d.verdict == threaded.verdict}, "
+             f"{max(abs(f.rms_after_mm / threaded.finding(f.cause).rms_after_mm - 1) for f in d.findings):.1e}"),
             ("void depth, spread / all / truth", f"{depth(d):.3f} / {depth(every):.3f} / {truth['z_void_mm']:.3f} mm"),
             ("largest finding RMS, spread / all - 1", f"{max(a / b - 1 for a, b in rms):+.4f}"),
             ("smallest finding RMS, spread / all - 1", f"{min(a / b - 1 for a, b in rms):+.4f}")]

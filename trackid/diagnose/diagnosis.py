@@ -9,6 +9,7 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ..identify import MAX_LOAD_TO_NOMINAL
 from ..passage import effective_fraction, lag1_correlation
@@ -74,7 +75,7 @@ class Diagnosis:
         return json_ready(doc)
 
 
-def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
+def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None, blas_threads=1):
     """Diagnose one channel of a fitted record: fit every extension, measure its gain, name the cause.
 
     Parameters
@@ -90,11 +91,22 @@ def diagnose(fit, *, channel=None, causes=CAUSES, holdout=True, progress=None):
         could win the verdict (the others report NaN, null in ``to_dict``).
     progress : callable, optional
         Called with a line of text as each extension is fitted.
+    blas_threads : int or None
+        BLAS threads while it runs (None: as many as the process has). The
+        fits' least squares are products of tall, narrow matrices (samples
+        by axles), which one thread does faster than several: on two cores a
+        24-axle freight train's diagnosis took 16.4 s with two threads and
+        10.1 s with one (``python -m trackid.bench diagnose``).
 
     Returns
     -------
     Diagnosis
     """
+    with threadpool_limits(limits=blas_threads, user_api="blas"):
+        return _diagnosis(fit, channel, causes, holdout, progress)
+
+
+def _diagnosis(fit, channel, causes, holdout, progress):
     t_start = time.perf_counter()
     read = context_from_fit(fit, channel=channel)
     as_read = fit_model(BASE, read)
