@@ -250,3 +250,26 @@ def test_a_direction_the_peaks_contradict_is_warned_of_or_refused(catalogue, nam
         with pytest.raises(RecordError, match=r"running forward the peaks match \(20 of 20 axles"
                                               r".*check the direction given \(reverse\)"):
             fit_record(rec, train, direction="reverse")
+
+
+def test_a_record_a_conditioner_low_passed_is_described_within_its_noise():
+    # the sample-to-sample differences of a record filtered at 100 Hz hold a
+    # fifth of its noise: measured against them, the bundled reference record
+    # was "7 times the noise" off the elastic line
+    from dataclasses import replace
+    from pathlib import Path
+
+    from scipy import signal
+
+    from trackid.io import read_record
+    from trackid.trains import load_train
+
+    record = read_record(Path(__file__).resolve().parents[1] / "data" / "examples" / "domino_reference.csv")
+    train = load_train(record.metadata["train"])
+    b, a = signal.butter(2, 100.0, fs=record.sampling_rate_hz)
+    name = record.channel_names[0]
+    filtered = replace(record, channels={name: signal.lfilter(b, a, record.channels[name])})
+    for rec in (record, filtered):
+        fit = fit_record(rec, train)
+        assert fit.channel_fit().describes_record, fit.warnings
+        assert not any("does not describe this record" in w for w in fit.warnings)

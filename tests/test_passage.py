@@ -390,3 +390,35 @@ def test_a_rail_that_rings_on_after_the_train_is_fitted_at_its_known_speed():
     peaks = P.detect_axle_peaks(rec.time, rec.channels["deflection"])
     after = peaks.time_s > fit.passage.axle_times().max() + 0.05
     assert after.sum() >= 4 and peaks.rings(fit.passage)[after].all()
+
+
+def quiet_then_axle(noise, fs=2400.0, speed=30.0, pass_s=2.0, seconds=3.0):
+    """Samples of ``noise(n)`` [m] and the sensor's position relative to one axle passing at ``pass_s``."""
+    t = np.arange(int(seconds * fs)) / fs
+    return t, noise(t.size), (speed * (pass_s - t))[:, None]
+
+
+@pytest.mark.parametrize("colour", ["white", "low-passed", "hum"])
+def test_the_sensor_noise_level_is_its_scatter_whatever_its_colour(colour):
+    from scipy import signal
+
+    rng = np.random.default_rng(3)
+    white = lambda n: 5e-6 * rng.standard_normal(n)
+    b, a = signal.butter(2, 100.0, fs=2400.0)
+    make = {"white": white,
+            "low-passed": lambda n: (lambda x: 5e-6 * x / x.std())(signal.lfilter(b, a, white(n))),
+            "hum": lambda n: white(n) + 5e-6 * np.sqrt(2) * np.sin(2 * np.pi * 50 * np.arange(n) / 2400.0)}
+    t, z, rel = quiet_then_axle(make[colour])
+    expected = 7.07e-6 if colour == "hum" else 5e-6
+    assert P.sensor_noise_level(t, z, rel) == pytest.approx(expected, rel=0.08)
+    if colour == "low-passed":      # what the sample-to-sample level misses
+        assert P.noise_level(z) < 0.3 * expected
+
+
+def test_quiet_samples_that_carry_a_deflection_leave_the_sample_to_sample_level():
+    rng = np.random.default_rng(4)
+    t, z, rel = quiet_then_axle(lambda n: 5e-6 * rng.standard_normal(n))
+    # a basin before the axle the passage knows of: the train was timed too late
+    z = z + 1e-3 * np.exp(-((t - 0.8) / 0.05) ** 2)
+    assert P.sensor_noise_level(t, z, rel) == pytest.approx(P.noise_level(z))
+    assert P.noise_level(z) == pytest.approx(5e-6, rel=0.1)

@@ -29,7 +29,7 @@ from . import elastic
 from .params import EI_UIC60
 from .passage import (MAX_ACCELERATION_M_S2, SPIKE_NOISE_LEVELS, WINDOW_DEFAULT,
                       check_downward_positive, find_passage, group_axles, isolated_spikes,
-                      window_assignment, zero_line_change)
+                      sensor_noise_level, window_assignment, zero_line_change)
 from .record import RecordError, finite_or_none
 
 #: Axles each side of a window's own axle whose elastic line enters its model.
@@ -969,6 +969,9 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
         missing[name] = check_coverage(record, name, passage.axle_times(x[name]),
                                        window * 0.7 / max(passage.speed_m_s, 1e-3))
         zeros[name], note = zero_line(t, z, usable, passage, x[name])
+        # what the residual is measured against: the sensor's noise whatever its colour
+        noise[name] = sensor_noise_level(t, np.where(usable, z, np.nan),
+                                         passage.relative_positions(t, x[name]))
         notes.append(note if len(names) == 1 else f"{name}: {note}")
         channels.append((z - zeros[name], usable, x[name]))
     axle_groups = group_axles(train, passage, grouping)
@@ -1319,8 +1322,8 @@ def model_adequacy_warnings(summary, noise_m):
     """Say when the elastic line of Eq. (10) does not describe the record.
 
     The standard errors assume the residual is the sensor's noise; a residual
-    several times the noise level (estimated from the record's sample-to-sample
-    differences) means the basin has a shape the static line cannot take: a
+    several times the noise level (:func:`trackid.passage.sensor_noise_level`:
+    the scatter clear of the train, at least the sample-to-sample level) means the basin has a shape the static line cannot take: a
     void longer than a bogie, dynamics, a drifting sensor. The values are then
     a best fit, not measurements, and their standard errors are too small.
     """

@@ -211,6 +211,82 @@ def noise_level(z):
     return float(1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(2.0))
 
 
+def quiet_samples(t, z, rel, *, clearance_m=8.0):
+    """The samples that carry only the sensor's noise, each part with its straight line removed.
+
+    The samples before the first axle comes within ``clearance_m`` carry only
+    the sensor's noise (white, mains hum, quantisation); between and after the
+    axles a voided rail may still ring. A straight line is removed so that a
+    slow drift does not count as noise. With fewer than 200 such samples the
+    tail after the train is used as well.
+
+    Returns
+    -------
+    list of (numpy.ndarray, numpy.ndarray)
+        (times [s], detrended deflection [as z]) per part of at least 200 samples.
+    """
+    ok = np.isfinite(z)
+    lead = ok & (rel[:, 0] > clearance_m)
+    tail = ok & (rel[:, -1] < -clearance_m)
+    parts = [np.flatnonzero(lead)] + ([np.flatnonzero(tail)] if lead.sum() < 200 else [])
+    return [(t[i], z[i] - np.polyval(np.polyfit(t[i], z[i], 1), t[i])) for i in parts if i.size >= 200]
+
+
+def noise_model(quiet, *, lag=1, fallback_m=0.0):
+    """Noise level [as z] and lag-``lag`` autocorrelation of a record, from its
+    :func:`quiet_samples` ``quiet``; ``fallback_m`` with no correlation where it has none."""
+    res = [q for _, q in quiet]
+    if not res:
+        return fallback_m, 0.0
+    rho = float(np.mean([q[lag:] @ q[:-lag] / max(q @ q, 1e-300) for q in res]))
+    return float(np.std(np.concatenate(res))), rho
+
+
+#: Largest ratio of the noise read from the quiet samples to the record's
+#: sample-to-sample noise level for the quiet samples to count as quiet [-]:
+#: 0.18-2.0 on 324 hidden-cause records of seeds 500-524 at 5 um (median
+#: 0.97; the highest where the ground moves before the train, in base-motion
+#: records); 72 where a fit timed the train a bogie late and the samples
+#: before its first axle carried the real first bogie (hanging-sleeper seed
+#: 505 before session 27's passage check: 1.59 mm against 0.022 mm).
+MAX_QUIET_TO_DIFFERENCE_NOISE = 10.0
+
+
+def sensor_noise_level(t, z, rel, *, clearance_m=8.0):
+    """Noise level of a sensor's record [as z]: the RMS a residual holds where the model is right.
+
+    The scatter of the :func:`quiet_samples`, which holds the sensor's noise
+    whatever its colour (white, mains hum, quantisation, noise a
+    conditioner's low-pass filter has shaped), and at least
+    :func:`noise_level`, which sees the white noise only: a 100 Hz low-pass
+    leaves a fifth of the scatter in the sample-to-sample differences (the
+    bundled ``domino_reference.csv`` filtered so: 0.8 against 3.5 um), and a
+    50 Hz hum hardly moves samples 1/2400 s apart. Without quiet samples, or where
+    they scatter by more than ``MAX_QUIET_TO_DIFFERENCE_NOISE`` times
+    :func:`noise_level` (they carry a deflection: a passage timed too late),
+    :func:`noise_level` alone.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample times [s].
+    z : numpy.ndarray
+        Deflection, NaN where not usable.
+    rel : numpy.ndarray
+        Sensor position relative to each axle (n_samples, n_axles) [m],
+        :meth:`Passage.relative_positions`.
+
+    Returns
+    -------
+    float
+        The noise level [as z].
+    """
+    white = noise_level(z)
+    quiet = quiet_samples(t, z, rel, clearance_m=clearance_m)
+    scatter = noise_model(quiet)[0] if quiet else 0.0
+    return white if scatter > MAX_QUIET_TO_DIFFERENCE_NOISE * white else max(white, scatter)
+
+
 def effective_fraction(rho):
     """n_eff / n = (1 - rho) / (1 + rho) for AR(1) noise of lag-1 correlation rho."""
     rho = float(np.clip(rho, 0.0, 0.99))

@@ -4,14 +4,16 @@
 ``ANALYSIS_MARGIN_M`` of an axle), the train's axles and the base fit's
 kinematics; :func:`context_from_fit` builds it from a ``trackid fit`` result.
 The noise level and its lag-1 correlation are read from the quiet samples
-before and after the train (:func:`quiet_samples`, :func:`noise_model`).
+before and after the train (:func:`trackid.passage.quiet_samples`,
+:func:`trackid.passage.noise_model`).
 """
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..identify import MAX_LOAD_TO_NOMINAL
-from ..passage import noise_level, zero_line_change, zero_line_sides, zero_line_slopes
+from ..passage import (MAX_QUIET_TO_DIFFERENCE_NOISE, noise_level, noise_model, quiet_samples,
+                       zero_line_change, zero_line_sides, zero_line_slopes)
 
 #: Samples within this distance of an axle enter the diagnosis [m].
 ANALYSIS_MARGIN_M = 3.0
@@ -222,47 +224,6 @@ def _zero_change(t, z, rel):
 def _bogie_index(offsets_m, max_spacing_m=3.5):
     """Running bogie number of each axle: axles closer than ``max_spacing_m`` share one."""
     return np.concatenate([[0], np.cumsum(np.diff(offsets_m) > max_spacing_m)])
-
-
-def quiet_samples(t, z, rel, *, clearance_m=8.0):
-    """The samples that carry only the sensor's noise, each part with its straight line removed.
-
-    The samples before the first axle comes within ``clearance_m`` carry only
-    the sensor's noise (white, mains hum, quantisation); between and after the
-    axles a voided rail may still ring. A straight line is removed so that a
-    slow drift does not count as noise. With fewer than 200 such samples the
-    tail after the train is used as well.
-
-    Returns
-    -------
-    list of (numpy.ndarray, numpy.ndarray)
-        (times [s], detrended deflection [as z]) per part of at least 200 samples.
-    """
-    ok = np.isfinite(z)
-    lead = ok & (rel[:, 0] > clearance_m)
-    tail = ok & (rel[:, -1] < -clearance_m)
-    parts = [np.flatnonzero(lead)] + ([np.flatnonzero(tail)] if lead.sum() < 200 else [])
-    return [(t[i], z[i] - np.polyval(np.polyfit(t[i], z[i], 1), t[i])) for i in parts if i.size >= 200]
-
-
-def noise_model(quiet, *, lag=1, fallback_m=0.0):
-    """Noise level [as z] and lag-``lag`` autocorrelation of a record, from its
-    :func:`quiet_samples` ``quiet``; ``fallback_m`` with no correlation where it has none."""
-    res = [q for _, q in quiet]
-    if not res:
-        return fallback_m, 0.0
-    rho = float(np.mean([q[lag:] @ q[:-lag] / max(q @ q, 1e-300) for q in res]))
-    return float(np.std(np.concatenate(res))), rho
-
-
-#: Largest ratio of the noise read from the quiet samples to the record's
-#: sample-to-sample noise level for the quiet samples to count as quiet [-]:
-#: 0.18-2.0 on 324 hidden-cause records of seeds 500-524 at 5 um (median
-#: 0.97; the highest where the ground moves before the train, in base-motion
-#: records); 72 where a fit timed the train a bogie late and the samples
-#: before its first axle carried the real first bogie (hanging-sleeper seed
-#: 505 before session 27's passage check: 1.59 mm against 0.022 mm).
-MAX_QUIET_TO_DIFFERENCE_NOISE = 10.0
 
 
 def noise_warnings(ctx):
