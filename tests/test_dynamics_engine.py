@@ -339,3 +339,40 @@ def test_result_converts_to_a_measurement_record():
     assert rec.sensor_x_m == {"void": 0.0, "ref": -9.0}
     np.testing.assert_array_equal(rec.channels["ref"], res.deflection_m[:, 1])
     assert rec.sampling_rate_hz == 2400.0 and rec.metadata["speed_m_s"] == 30.0
+
+
+def test_a_diverging_passage_is_recomputed_at_half_the_step():
+    # the crash hunt's case 651: an ICE 1 of 56 axles at 38.7 m/s over a
+    # 4.9 mm void 2.8 m long grew to +-73 mm (contact forces +-117 MN) at the
+    # generator's dt = 4e-4 s; at 2e-4 s it stays within -4.0 and +6.0 mm
+    from unittest import mock
+
+    from trackid import hidden
+    from trackid.dynamics import simulate
+    from trackid.hunt import hunt_case
+
+    cause, seed, noise, sizes = hunt_case(651)
+    got = []
+    with mock.patch.object(hidden, "simulate_passage",
+                           side_effect=lambda *a, **k: got.append(simulate.simulate_passage(*a, **k)) or got[-1]):
+        record, _, _ = hidden.hidden_cause_record(cause, seed=seed, noise=noise, sizes=sizes)
+    sim = got[0]
+    assert sim.inputs["dt_halvings"] == 1 and sim.inputs["dt_s"] == pytest.approx(2e-4)
+    z = record.channels[record.channel_names[0]]
+    assert -5e-3 < np.nanmin(z) and np.nanmax(z) < 7e-3
+    assert np.nanmax(sim.contact_force_N) < 2.5 * max(sim.inputs["wheel_loads_N"])
+
+
+def test_a_passage_that_diverges_at_every_step_is_refused(monkeypatch):
+    from trackid.dynamics import integrate, simulate
+
+    newmark = integrate.newmark
+
+    def blown_up(*args, **kwargs):
+        resp = newmark(*args, **kwargs)
+        resp.contact_force[-1, 0] = np.inf
+        return resp
+
+    monkeypatch.setattr(integrate, "newmark", blown_up)
+    with pytest.raises(ValueError, match="diverged at every time step from 0.0004 s down to 5e-05 s"):
+        simulate.simulate_passage(TRACK, single_wheel_train(), speed_m_s=30.0, wheel_loads_N=[1e5], dt=4e-4)

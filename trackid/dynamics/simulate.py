@@ -21,6 +21,16 @@ from .vehicle import HertzContact, Motion, hertz_coefficient, wheels_from_train
 MARGIN_CHARACTERISTIC_LENGTHS = 10.0
 #: Length of each absorbing layer, in characteristic lengths.
 ABSORBING_CHARACTERISTIC_LENGTHS = 10.0
+#: A passage whose contact forces reach this many times the largest static
+#: wheel load has diverged. Newmark's rule is unconditionally stable for the
+#: track alone, not with the moving masses coupled to it: an ICE 1 of 56
+#: axles at 38.7 m/s over a 4.9 mm void 2.8 m long (the crash hunt's case 651)
+#: grew to +-117 MN at dt = 4e-4 s, while at 2e-4 and 1e-4 s its forces stay
+#: within 0-2.0 times the static load and the deflections agree to 1 um;
+#: over the hunt's deepest voids (4.6-7.8 mm) they stay within -0.1-1.9 times it.
+DIVERGED_FORCE_TO_LOAD = 10.0
+#: Halvings of the time step tried where a passage diverged.
+MAX_STEP_HALVINGS = 3
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,7 +143,9 @@ def simulate_passage(track, train, *, speed_m_s, acceleration_m_s2=0.0, wheel_lo
     sampling_rate_hz : float
         Output rate [Hz] (the paper's MGCplus: 2400 Hz).
     dt : float
-        Time step [s].
+        Time step [s]; halved (up to ``MAX_STEP_HALVINGS`` times) where the
+        passage diverges at it (:func:`diverged`). ``inputs`` holds the step
+        used (``dt_s``) and the halvings (``dt_halvings``).
     dx : float
         Rail node spacing [m]; the first sensor lies on a node.
     contact : {"rigid", "hertz"} or HertzContact
@@ -161,6 +173,11 @@ def simulate_passage(track, train, *, speed_m_s, acceleration_m_s2=0.0, wheel_lo
     Returns
     -------
     PassageResult
+
+    Raises
+    ------
+    ValueError
+        Where the passage diverges at every step tried.
     """
     sx = np.atleast_1d(np.asarray(sensor_x_m, float))
     L = track.characteristic_length_m(sx)
@@ -192,10 +209,17 @@ def simulate_passage(track, train, *, speed_m_s, acceleration_m_s2=0.0, wheel_lo
     wheels = wheels_from_train(train, motion=motion, wheel_loads_N=wheel_loads_N,
                                unsprung_mass_kg=unsprung_mass_kg, contact=law)
     duration = t1 - t0
-    n_steps = int(np.ceil(duration / dt))
     times = np.arange(int(np.floor(duration * sampling_rate_hz)) + 1) / sampling_rate_hz
-    resp = integrate.newmark(disc, wheels, dt=dt, n_steps=n_steps, output_times=times,
-                             sensor_x_m=sx, irregularity=irregularity)
+    for halvings in range(MAX_STEP_HALVINGS + 1):
+        step = dt / 2 ** halvings
+        resp = integrate.newmark(disc, wheels, dt=step, n_steps=int(np.ceil(duration / step)),
+                                 output_times=times, sensor_x_m=sx, irregularity=irregularity)
+        if not diverged(resp.contact_force, wheels.static_load_N):
+            break
+    else:
+        raise ValueError(f"the integration diverged at every time step from {dt:g} s down to "
+                         f"{step:g} s (contact forces beyond {DIVERGED_FORCE_TO_LOAD:g} times the "
+                         "static wheel loads): try a smaller dt")
     axle_time = np.array([[motion.time_at(x - off) for x in sx] for off in wheels.offset_m])
     inputs = {"train": train.id, "speed_m_s": float(speed_m_s),
               "acceleration_m_s2": float(acceleration_m_s2),
@@ -203,12 +227,22 @@ def simulate_passage(track, train, *, speed_m_s, acceleration_m_s2=0.0, wheel_lo
               "unsprung_mass_kg": wheels.unsprung_mass_kg.tolist(),
               "contact": "rigid" if law is None else f"hertz C_H={law.coefficient:.4g} N/m^1.5",
               "irregularity": None if irregularity is None else repr(irregularity),
-              "dt_s": dt, "dx_m": dx, "core_m": core, "window_m": (disc.x_rail[0], disc.x_rail[-1]),
+              "dt_s": step, "dt_halvings": halvings, "dx_m": dx, "core_m": core,
+              "window_m": (disc.x_rail[0], disc.x_rail[-1]),
               "absorbing_length_m": absorbing, "track": repr(track)}
     return PassageResult(resp.time, sx, resp.deflection, resp.velocity, resp.acceleration,
                          resp.foundation_force, resp.wheel_x, resp.wheel_z,
                          resp.wheel_acceleration, resp.contact_force, axle_time,
                          float(sampling_rate_hz), inputs, resp.stats)
+
+
+def diverged(contact_force_N, static_load_N):
+    """Whether an integration diverged: a contact force [N] (n_out, n_wheels;
+    NaN outside the window) not finite or beyond ``DIVERGED_FORCE_TO_LOAD``
+    times the largest static wheel load ``static_load_N`` [N]."""
+    inside = contact_force_N[~np.isnan(contact_force_N)]
+    limit = DIVERGED_FORCE_TO_LOAD * float(np.max(static_load_N))
+    return bool(inside.size and not np.all(np.abs(inside) <= limit))
 
 
 def _passage_times(motion, x_start, x_end):
