@@ -186,11 +186,12 @@ def bench_diagnose(repeat=1, vehicles=14):
     (``blas_threads=None``) instead of one."""
     from unittest import mock
 
+    from threadpoolctl import threadpool_info
+
     from . import diagnose as diag
     from .diagnose import fitting
     from .hidden import hidden_cause_record
     from .identify import fit_record
-    from threadpoolctl import threadpool_info
 
     record, train, truth = hidden_cause_record("void_zone", seed=300, sizes={"vehicles": vehicles})
     fit = fit_record(record, train)

@@ -898,7 +898,7 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
              else list(record.channels))
     t = record.time
     span = (float(t[0]), float(t[-1]))
-    data, passages, noise = {}, {}, {}
+    data, passages = {}, {}
 
     def match(name, **options):
         z, usable = data[name]
@@ -939,8 +939,7 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
                           f"of the fit (at {at} s)")
         check_downward_positive(z, usable, record.source, name)
         data[name] = (z, usable)
-        peaks, passages[name] = match_given(name)
-        noise[name] = peaks.noise_m
+        passages[name] = match_given(name)[1]
     contradicted = [] if direction is None else direction_warnings(
         {c: (passages[c], either_way(c)) for c in names}, train.id)
     notes = list(record.notes) + spiked
@@ -962,7 +961,7 @@ def fit_record(record, train, *, channel=None, ei=EI_UIC60, grouping="vehicle",
                   "not form the train's pattern)" for c in untimed]
     else:
         x, passage, consistency = {names[0]: 0.0}, passages[names[0]], {names[0]: 0.0}
-    channels, zeros, missing = [], {}, {}
+    channels, zeros, missing, noise = [], {}, {}, {}
     for name in names:
         z, usable = data[name]
         # "near an axle" is the fit window of a typical track (L = 0.7 m)
@@ -1323,8 +1322,9 @@ def model_adequacy_warnings(summary, noise_m):
 
     The standard errors assume the residual is the sensor's noise; a residual
     several times the noise level (:func:`trackid.passage.sensor_noise_level`:
-    the scatter clear of the train, at least the sample-to-sample level) means the basin has a shape the static line cannot take: a
-    void longer than a bogie, dynamics, a drifting sensor. The values are then
+    the scatter clear of the train, at least the sample-to-sample level) means
+    the basin has a shape the static line cannot take: a void longer than a
+    bogie, dynamics, a drifting sensor. The values are then
     a best fit, not measurements, and their standard errors are too small.
     """
     if noise_m <= 0 or summary.rms_residual_m <= MAX_RESIDUAL_TO_NOISE * noise_m:
