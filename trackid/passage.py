@@ -261,8 +261,8 @@ def sensor_noise_level(t, z, rel, *, clearance_m=8.0):
     :func:`noise_level`, which sees the white noise only: a 100 Hz low-pass
     leaves a fifth of the scatter in the sample-to-sample differences (the
     bundled ``domino_reference.csv`` filtered so: 0.8 against 3.5 um), and a
-    50 Hz hum hardly moves samples 1/2400 s apart. Without quiet samples, or where
-    they scatter by more than ``MAX_QUIET_TO_DIFFERENCE_NOISE`` times
+    50 Hz hum hardly moves samples 1/2400 s apart. Without quiet samples, or
+    where they scatter by more than ``MAX_QUIET_TO_DIFFERENCE_NOISE`` times
     :func:`noise_level` (they carry a deflection: a passage timed too late),
     :func:`noise_level` alone.
 
@@ -282,8 +282,7 @@ def sensor_noise_level(t, z, rel, *, clearance_m=8.0):
         The noise level [as z].
     """
     white = noise_level(z)
-    quiet = quiet_samples(t, z, rel, clearance_m=clearance_m)
-    scatter = noise_model(quiet)[0] if quiet else 0.0
+    scatter = noise_model(quiet_samples(t, z, rel, clearance_m=clearance_m))[0]   # 0 without any
     return white if scatter > MAX_QUIET_TO_DIFFERENCE_NOISE * white else max(white, scatter)
 
 
