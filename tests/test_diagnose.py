@@ -769,6 +769,24 @@ def test_a_void_the_wheels_never_close_is_named_with_a_lower_bound():
     assert f.notes and 0.5 * truth["z_void_mm"] < f.parameters["z_void_lower_bound_mm"] < truth["z_void_mm"]
 
 
+def test_a_tapered_void_is_named_with_a_depth_within_its_gap():
+    # the gap runs down from 1.65 mm to nothing along the zone: not the
+    # constant depth of the extension's zone (nor of the generator's draws)
+    record, train, truth = hidden_cause_record("void_zone", seed=1, sizes={"z_void_end_mm": 0.0})
+    d = diagnose(fit_record(record, train), holdout=False)
+    assert d.verdict == "void_zone"
+    assert 0.2 * truth["z_void_mm"] < d.finding("void_zone").parameters["z_void_mm"] < truth["z_void_mm"]
+
+
+def test_a_reference_beam_on_two_feet_is_named_sensor_base_motion():
+    # the beam stands on two feet 4 m apart, the diagnosis' ground is one point
+    record, train, truth = hidden_cause_record("sensor_base_motion", seed=1, sizes={"beam_span_m": 4.0})
+    d = diagnose(fit_record(record, train), holdout=False)
+    assert truth["beam_span_m"] == 4.0 and d.verdict == "sensor_base_motion"
+    found = d.finding("sensor_base_motion").parameters["ground_mm_per_100kN"]
+    assert 0.5 * truth["ground_mm_per_100kN"] < found < 3 * truth["ground_mm_per_100kN"]
+
+
 def test_a_void_whose_ringing_hides_the_axles_is_named_and_its_depth_found():
     # 3.1 mm under 3.1 m: the rail rings at +-1.5 mm, no peak pattern matches
     # and the passage comes from the train's template (refused before)
@@ -1026,6 +1044,28 @@ def test_sizes_beyond_the_drawn_ranges_change_only_what_they_name():
     assert np.allclose(jump[~at], 0.0, atol=1e-12)
     with pytest.raises(ValueError, match=r"\['z_void_mm'\] are not parameters of 'clean'"):
         hidden_cause_record("clean", seed=1, sizes={"z_void_mm": 3.0})
+
+
+def test_the_shapes_beside_the_draws_leave_the_drawn_records_as_they_were():
+    # a taper to the zone's own depth and a beam whose feet coincide are the
+    # drawn records, to the sample
+    void = hidden_cause_record("void_zone", seed=2)
+    ground = hidden_cause_record("sensor_base_motion", seed=2)
+    for (rec, _, truth), same in ((void, {"z_void_end_mm": void[2]["z_void_mm"]}),
+                                  (ground, {"beam_span_m": 0.0})):
+        kept = hidden_cause_record(truth["cause"], seed=2, sizes=same)
+        assert np.array_equal(kept[0].channels["deflection"], rec.channels["deflection"])
+        assert kept[2] == truth
+    # a wedge: the same zone, its gap thinning to nothing, the rail held up more
+    wedge = hidden_cause_record("void_zone", seed=2, sizes={"z_void_end_mm": 0.0})
+    assert wedge[2] == {**void[2], "z_void_end_mm": 0.0}
+    assert wedge[0].channels["deflection"].max() < void[0].channels["deflection"].max() - 0.1e-3
+    # feet 4 m apart move less under a wheel at the sensor than one foot beside it
+    two = hidden_cause_record("sensor_base_motion", seed=2, sizes={"beam_span_m": 4.0})
+    assert {k: v for k, v in two[2].items() if k not in ("beam_span_m", "ground_mm_per_100kN")} == \
+        {k: v for k, v in ground[2].items() if k != "ground_mm_per_100kN"}
+    assert 0.2 * ground[2]["ground_mm_per_100kN"] < two[2]["ground_mm_per_100kN"] < ground[2]["ground_mm_per_100kN"]
+    assert two[0].channels["deflection"].max() > ground[0].channels["deflection"].max()
 
 
 def test_the_base_fit_takes_up_nearly_all_of_a_stiffening():

@@ -31,7 +31,10 @@ softer track, L = 1.1 m, has it named. The causes:
     smears the supports along the rail, on which the table measures the
     damping's effect (``MEASURED_ON``).
 ``void_zone``
-    0.5-4 mm deep, 1.2-4 m long, centred within 0.5 m of the sensor.
+    0.5-4 mm deep, 1.2-4 m long, centred within 0.5 m of the sensor. With
+    ``sizes={"z_void_end_mm": e}`` the gap tapers linearly along the zone
+    from its depth at the zone's start (its lower x) to ``e`` at the
+    end (a wedge where ``e = 0``); the truth's ``z_void_mm`` stays the start's.
 ``hanging_sleepers``
     a void as the two-layer track has it (seeds/001): 2-5 consecutive
     sleepers, the sensor over one of them, hang from the rail above a gap of
@@ -70,7 +73,10 @@ softer track, L = 1.1 m, has it named. The causes:
     ``track_grid_resonance``, with the same truth.
 ``sensor_base_motion``
     the reference beam's foot 1.2-3 m from the rail on ground of 60-250 MPa,
-    50-100 % of its motion reaching the sensor.
+    50-100 % of its motion reaching the sensor. With ``sizes={"beam_span_m": s}``
+    the beam stands on two feet s apart along the track, at that distance from
+    the rail, and the sensor between them follows their mean (a shape the
+    diagnosis' single point does not have).
 ``speed_change``
     0.2-1 m/s^2 of acceleration or braking.
 ``baseline_drift``
@@ -135,7 +141,8 @@ UNSPRUNG_MASS_KG = TRACK_PARAMETERS["paper-table1"]["unsprung_mass"]
 #: cause, besides ``speed_m_s`` and ``L_m``.
 SIZES = {"foundation_damping": ("damping_MN_s_per_m2",),
          "ballast_damping": ("ballast_damping_MN_s_per_m2", "spacing_m"),
-         "void_zone": ("z_void_mm", "length_m", "centre_m"),
+         "void_zone": ("z_void_mm", "length_m", "centre_m", "z_void_end_mm"),
+         "sensor_base_motion": ("beam_span_m",),
          "hanging_sleepers": ("z_void_mm", "sleepers_hanging"),
          "nonlinear_foundation": ("stiffening_ratio",),
          "discrete_supports": ("spacing_m",),
@@ -252,9 +259,14 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
     elif cause == "void_zone":
         depth = given("z_void_mm", rng.uniform(0.5e-3, 4e-3), 1e3)
         length, centre = given("length_m", rng.uniform(1.2, 4.0)), given("centre_m", rng.uniform(-0.5, 0.5))
+        # z_void_end_mm: a gap that changes linearly along the zone to its far end
+        end = given("z_void_end_mm", depth, 1e3)
         track = OneBeamTrack.from_parameters(p, void_depth=void_zone(
-            start_m=centre - length / 2, end_m=centre + length / 2, depth_m=depth))
+            start_m=centre - length / 2, end_m=centre + length / 2, depth_m=depth,
+            depth_end_m=None if end == depth else end))
         truth.update(z_void_mm=depth * 1e3, length_m=length, centre_m=centre)
+        if end != depth:
+            truth["z_void_end_mm"] = end * 1e3
     elif cause == "ballast_damping":
         a, kp, kb, cp = sleeper_supports(rng, p["foundation_modulus"], pad_rng)
         eta = given("ballast_damping_MN_s_per_m2", rng.uniform(0.1e6, 0.6e6), 1e-6)
@@ -321,9 +333,16 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
     t = sim.time_s
     if cause == "sensor_base_motion":
         e_soil, d, beta = rng.uniform(60e6, 250e6), rng.uniform(1.2, 3.0), rng.uniform(0.5, 1.0)
-        z = z - beta * boussinesq_ground(sim.wheel_x_m, loads, distance_m=d, modulus=e_soil)
-        truth.update(ground_mm_per_100kN=beta * boussinesq_ground(
-            np.zeros((1, 1)), [1e5], distance_m=d, modulus=e_soil)[0] * 1e3, distance_m=d)
+        feet = 0.5 * given("beam_span_m", 0.0) * np.array([-1.0, 1.0])
+
+        def ground(wheel_x_m, loads_N):
+            # the mean motion of the beam's feet (one foot where they coincide)
+            return np.mean([boussinesq_ground(wheel_x_m - f, loads_N, distance_m=d, modulus=e_soil)
+                            for f in feet], axis=0)
+        z = z - beta * ground(sim.wheel_x_m, loads)
+        truth.update(ground_mm_per_100kN=beta * ground(np.zeros((1, 1)), [1e5])[0] * 1e3, distance_m=d)
+        if feet[1] > 0:
+            truth["beam_span_m"] = float(2 * feet[1])
     elif cause == "baseline_drift":
         # a slow sinusoid (thermal drift of the reference beam), not the fit's
         # polynomial, scaled to change by 10-60 um while the train passes; the
