@@ -16,8 +16,10 @@ import pytest
 from trackid import diagnose_cli
 from trackid.cli import format_fit
 from trackid.diagnose import (Diagnosis, EXTENSIONS, ExtensionFit, Finding, context_from_fit, diagnose,
-                              explained_threshold_mm, format_diagnosis, is_candidate, verdict)
+                              explained_threshold_mm, format_diagnosis, is_candidate, rms_beyond,
+                              verdict)
 from trackid.diagnose.context import MAX_QUIET_TO_DIFFERENCE_NOISE, noise_warnings
+from trackid.diagnose.fitting import BESIDE_MARGIN
 from trackid.diagnose.models import SLEEPER_SPACING_M, _bounded_loads, _linear
 from trackid.hidden import SAMPLING_RATE_HZ, hidden_cause_record
 from trackid.identify import fit_record
@@ -776,6 +778,31 @@ def test_a_tapered_void_is_named_with_a_depth_within_its_gap():
     d = diagnose(fit_record(record, train), holdout=False)
     assert d.verdict == "void_zone"
     assert 0.2 * truth["z_void_mm"] < d.finding("void_zone").parameters["z_void_mm"] < truth["z_void_mm"]
+
+
+def test_a_void_beside_the_sensor_is_named_on_its_side():
+    # 1.4 mm under 2.45 m centred 1.5 m ahead of the sensor: the sensor stands
+    # on sound track 0.28 m from the zone's end (the first such draw of seeds 1-8)
+    record, train, truth = hidden_cause_record("void_zone", seed=7, sizes={"centre_m": 1.5})
+    assert truth["length_m"] / 2 < truth["centre_m"] - 0.25
+    d = diagnose(fit_record(record, train), holdout=False)
+    f = d.finding("void_zone")
+    assert d.verdict == "void_zone"
+    assert abs(f.parameters["position"]) > 1.0                  # fitted beside the sensor too
+    assert f.parameters["centre_m"] == pytest.approx(truth["centre_m"], abs=0.5)
+    assert any(n.startswith("the sensor lies beside the zone") for n in f.notes)
+
+
+def test_a_void_beside_the_sensor_must_explain_a_noise_level_beyond_the_base():
+    # stiffening seed 113 (the base fit 1.0 noise levels from the record): a
+    # void 0.26 mm deep 2.1 m beside the sensor took 0.28 noise levels, and
+    # the verdict, while it only had to beat the void under the sensor (which
+    # fits worse than none); the base leaves it no noise level to explain
+    record, train, truth = hidden_cause_record("nonlinear_foundation", seed=113)
+    d = diagnose(fit_record(record, train), holdout=False)
+    assert rms_beyond(d.base.rms_mm, d.noise_mm) < BESIDE_MARGIN * d.noise_mm
+    assert abs(d.finding("void_zone").parameters["position"]) <= 0.9
+    assert d.verdict == "nonlinear_foundation"
 
 
 def test_a_reference_beam_on_two_feet_is_named_sensor_base_motion():

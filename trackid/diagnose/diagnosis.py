@@ -334,10 +334,14 @@ def _reported(ctx, model, ext):
     if model.name == "void_zone":
         out["z_void_mm"] = out.pop("depth_mm")
         out["centre_m"] = void_centre_m(ext.parameters)
+        beside = abs(out["centre_m"]) - 0.5 * out["length_m"]
+        if beside > 0:
+            notes += (f"the sensor lies beside the zone, {beside:.2f} m from its nearer end: the "
+                      "void reaches it through the rail only",)
         closed, deepest = _void_reach(ctx, model, ext)
         if not closed:
             out["z_void_lower_bound_mm"] = deepest
-            notes = ("the wheels never close the gap in the fitted model, or closing it explains no "
+            notes += ("the wheels never close the gap in the fitted model, or closing it explains no "
                      "more than leaving it open: the depth is not identified, only that it exceeds "
                      "the deepest static deflection at the sensor, z_void_lower_bound_mm",)
     for p in pressed_on_bounds(model, out):

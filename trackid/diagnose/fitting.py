@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import optimize
 
+from ..identify import on_bound
 from ..passage import effective_fraction, lag1_correlation
 from .context import spread_bogies
 from .models import BASE_PARAMS, Model, variable_projection
@@ -22,6 +23,15 @@ from .models import BASE_PARAMS, Model, variable_projection
 #: the best of them on all samples: every axle crosses the same support, and
 #: a whole train's 56 axles cost a void fit about 1000 evaluations of 60 ms.
 COARSE_AXLES = 16
+#: A fit within one of a model's ``beside_bounds`` replaces the fit within its
+#: ``bounds`` only where it explains this many noise levels of RMS beyond it
+#: and beyond the base model (in quadrature). A void 1-2 m on the side the
+#: basins lag towards looks much like a damped foundation: on the damping and
+#: ballast rows of seeds 100-149 at 5 um (margin 1) such a void was fitted in
+#: 53 of 100 records and explained within 0.5 noise levels of the damping in
+#: 43; it was named once (ballast seed 148, 1.9 noise levels), at 2 in none,
+#: while the voids beside the sensor it names explain 6-38.
+BESIDE_MARGIN = 2.0
 
 
 @dataclass(frozen=True)
@@ -100,6 +110,20 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
     if model.variants is not None and theta0 is None:
         return fit_model(chosen_variant(model, ctx, base_theta), ctx, base_theta=base_theta,
                          fits=fits, max_nfev=max_nfev)
+    if model.beside_bounds and theta0 is None:
+        within = fit_model(replace(model, beside_bounds=()), ctx, base_theta=base_theta,
+                           fits=fits, max_nfev=max_nfev)
+        onward = [b for b in model.beside_bounds if continues_past(b, within)]
+        # against the better of it and the base model (a void's zone can fit
+        # worse than none); where that leaves no margin beyond the noise, no
+        # region beside can explain the margin
+        margin = BESIDE_MARGIN * ctx.noise_mm
+        best = min(within.rms_mm, (fits or {}).get("eq10", within).rms_mm)
+        if not onward or rms_beyond(best, ctx.noise_mm) < margin:
+            return within
+        beside = fit_model(replace(model, bounds=onward[0], alternative_bounds=None, beside_bounds=()),
+                           ctx, theta0=within.theta, fits=fits, max_nfev=max_nfev)
+        return beside if rms_beyond(best, beside.rms_mm) >= margin else within
     if model.alternative_bounds is not None and theta0 is None:
         fitted = [fit_model(replace(model, bounds=b, alternative_bounds=None), ctx,
                             base_theta=base_theta, fits=fits, max_nfev=max_nfev)
@@ -176,6 +200,15 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
                         float(np.sqrt(np.mean(r ** 2))), model.n_params, x, coef, model, cov)
 
 
+def continues_past(region, fitted, rtol=1e-3):
+    """Whether ``fitted`` stopped (within ``rtol``, :func:`trackid.identify.on_bound`)
+    on a bound of its model's ``bounds`` beyond which ``region`` (bounds of the
+    same extra parameters) lies."""
+    x = fitted.theta[len(BASE_PARAMS):]
+    return any((r_lo >= hi and on_bound(v, hi, rtol=rtol)) or (r_hi <= lo and on_bound(v, lo, rtol=rtol))
+               for v, (lo, hi), (r_lo, r_hi) in zip(x, fitted.model.bounds, region))
+
+
 def chosen_variant(model, ctx, base_theta=None):
     """The variant of ``model`` (``Model.variants``) with the least BIC
     (:func:`delta_bic`, against the first variant) at the base fit's shape
@@ -191,6 +224,12 @@ def chosen_variant(model, ctx, base_theta=None):
     k0 = variants[0].n_params
     bic = [delta_bic(r[0], ri, m.n_params - k0, ctx.noise_rho) for m, ri in zip(variants, r)]
     return variants[int(np.argmin(bic))]
+
+
+def rms_beyond(rms, part):
+    """What an RMS ``rms`` carries beyond a part ``part`` of it, in quadrature:
+    sqrt(rms^2 - part^2), 0 where ``part`` is the larger [as rms]."""
+    return float(np.sqrt(max(rms ** 2 - part ** 2, 0.0)))
 
 
 def delta_bic(r_before, r_after, n_params, noise_rho):

@@ -125,6 +125,12 @@ class Model:
         besides ``bounds``; the better fit is kept (``bounds``' on a tie).
         From the grid's starts the one fit within the wider region can end in
         a worse minimum than within the narrower.
+    beside_bounds : tuple of bounds
+        Regions of the extra parameters (each like ``bounds``) that continue
+        past a bound of ``bounds``: where the fit within ``bounds`` stops on
+        that bound, it is refined on within the region, and the result
+        replaces it where it explains ``BESIDE_MARGIN`` noise levels beyond it
+        and the base model (:func:`trackid.diagnose.fitting.fit_model`).
     inside : tuple of str
         Extra parameters that must stop inside their ``bounds`` for a
         finding: one pressed against a bound is no value of it found
@@ -160,6 +166,7 @@ class Model:
     min_explained: float = MIN_EXPLAINED_TO_NOISE
     kinematic_start: Callable = None
     alternative_bounds: tuple = None
+    beside_bounds: tuple = ()
     inside: tuple = ()
     names_within: tuple = ()
     names_above: tuple = ()
@@ -459,10 +466,11 @@ def _no_start(ctx, fits):
 BASE = Model("eq10", (), _no_start, (), _base_design)
 
 
-def _void_bounds(f_min_hz):
+def _void_bounds(f_min_hz, position=(-0.9, 0.9)):
     """Bounds of the void's depth [mm], length [m], the sensor's place in it
-    [-], its ringing's frequency (from ``f_min_hz``) [Hz] and decay time [s]."""
-    return (0.0, 15.0), (1.1, 9.0), (-0.9, 0.9), (f_min_hz, 200.0), (0.003, 0.2)
+    (``position``; beyond -1 or 1 it lies beside the zone) [-], its ringing's
+    frequency (from ``f_min_hz``) [Hz] and decay time [s]."""
+    return (0.0, 15.0), (1.1, 9.0), position, (f_min_hz, 200.0), (0.003, 0.2)
 
 
 EXTENSIONS = {
@@ -482,9 +490,13 @@ EXTENSIONS = {
     "foundation_damping": Model("foundation_damping", ("damping_MN_s_per_m2",),
                                 lambda ctx, fits: [[0.05], [0.3]], ((0.0, 5.0),), _damped_design,
                                 names_above=(("damping_MN_s_per_m2", DAMPING_NAMED_ABOVE),)),
-    # the void named is one under the sensor, at least two sleeper bays long
-    # (a hanging sleeper leaves the rail unsupported between its sound
-    # neighbours); shorter unsupported rail is the span between sleepers.
+    # the void named is at least two sleeper bays long (a hanging sleeper
+    # leaves the rail unsupported between its sound neighbours); shorter
+    # unsupported rail is the span between sleepers. It lies under the sensor,
+    # or beside it (the sensor up to 0.75 of the zone's length from its nearer
+    # end) where the fit under it stops on the zone's end and the one beside
+    # explains BESIDE_MARGIN beyond: of the voids centred 1.5 m from the
+    # sensor and beside it (15 of seeds 500-519) 11 are named, 6 before.
     # Its ringing may go below the track grid's 15 Hz: the rail bridging the
     # void carries the wheel's unsprung mass (1 t) on 48 EI / l^3, 31 Hz over
     # 2 m, 17 Hz over 3 m, 6 Hz over 6 m (the alternative bound). On the
@@ -496,7 +508,8 @@ EXTENSIONS = {
                        _void_design, coefficients=("cos_mm", "sin_mm"), load_dependent=True,
                        kinematics=False, nests=("track_grid_resonance",), defining="z_void_mm",
                        polish=4, min_explained=MIN_EXPLAINED_UNMATCHED,
-                       alternative_bounds=_void_bounds(6.0)),
+                       alternative_bounds=_void_bounds(6.0),
+                       beside_bounds=(_void_bounds(6.0, (1.0, 2.5)), _void_bounds(6.0, (-2.5, -1.0)))),
     "nonlinear_foundation": Model("nonlinear_foundation", ("stiffening_ratio", "engage_mm"),
                                   _stiffening_start, ((0.0, 6.0), (0.01, 10.0)), _nonlinear_design,
                                   load_dependent=True, kinematics=False,

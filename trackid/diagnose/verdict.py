@@ -12,7 +12,7 @@ import numpy as np
 from ..identify import on_bound
 from ..record import finite_or_none
 from .models import EXTENSIONS, MIN_EXPLAINED_TO_NOISE, UNIFORM_RIPPLE
-from .fitting import delta_bic, fit_model, line_absorbed_mm, steady_line
+from .fitting import delta_bic, fit_model, line_absorbed_mm, rms_beyond, steady_line
 
 #: An extension is a finding when it lowers the BIC by at least this much and
 #: explains its model's share of the noise level (``Model.min_explained``,
@@ -106,12 +106,6 @@ class Finding:
 def explained_threshold_mm(cause, noise_mm):
     """The RMS [mm] the extension of ``cause`` must explain to be named (``Model.min_explained``)."""
     return EXTENSIONS[cause].min_explained * noise_mm
-
-
-def rms_beyond(rms, part):
-    """What an RMS ``rms`` carries beyond a part ``part`` of it, in quadrature:
-    sqrt(rms^2 - part^2), 0 where ``part`` is the larger [as rms]."""
-    return float(np.sqrt(max(rms ** 2 - part ** 2, 0.0)))
 
 
 def beyond_steady_line_mm(finding):
