@@ -32,6 +32,13 @@ COARSE_AXLES = 16
 #: 43; it was named once (ballast seed 148, 1.9 noise levels), at 2 in none,
 #: while the voids beside the sensor it names explain 6-38.
 BESIDE_MARGIN = 2.0
+#: A parameter within this share of a bound (at least 1 in its unit,
+#: :func:`trackid.identify.on_bound`) stopped on it (an ``inside`` one is then
+#: pressed on it, ``trackid.diagnose.verdict.pressed_on_bounds``): 0.015 Hz
+#: above the track grid's 15 Hz lies far within the frequency's standard error
+#: (at least the 0.8 Hz half-width of the longest decay, 0.2 s), and
+#: least_squares stopped 1e-4 Hz above it on hanging seed 124 at 15 um.
+PRESSED_RTOL = 1e-3
 
 
 @dataclass(frozen=True)
@@ -200,12 +207,13 @@ def fit_model(model, ctx, *, base_theta=None, theta0=None, fits=None, max_nfev=6
                         float(np.sqrt(np.mean(r ** 2))), model.n_params, x, coef, model, cov)
 
 
-def continues_past(region, fitted, rtol=1e-3):
-    """Whether ``fitted`` stopped (within ``rtol``, :func:`trackid.identify.on_bound`)
+def continues_past(region, fitted):
+    """Whether ``fitted`` stopped (within ``PRESSED_RTOL``, :func:`trackid.identify.on_bound`)
     on a bound of its model's ``bounds`` beyond which ``region`` (bounds of the
     same extra parameters) lies."""
     x = fitted.theta[len(BASE_PARAMS):]
-    return any((r_lo >= hi and on_bound(v, hi, rtol=rtol)) or (r_hi <= lo and on_bound(v, lo, rtol=rtol))
+    return any((r_lo >= hi and on_bound(v, hi, rtol=PRESSED_RTOL))
+               or (r_hi <= lo and on_bound(v, lo, rtol=PRESSED_RTOL))
                for v, (lo, hi), (r_lo, r_hi) in zip(x, fitted.model.bounds, region))
 
 

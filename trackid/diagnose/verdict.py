@@ -12,7 +12,7 @@ import numpy as np
 from ..identify import on_bound
 from ..record import finite_or_none
 from .models import EXTENSIONS, MIN_EXPLAINED_TO_NOISE, UNIFORM_RIPPLE
-from .fitting import delta_bic, fit_model, line_absorbed_mm, rms_beyond, steady_line
+from .fitting import PRESSED_RTOL, delta_bic, fit_model, line_absorbed_mm, rms_beyond, steady_line
 
 #: An extension is a finding when it lowers the BIC by at least this much and
 #: explains its model's share of the noise level (``Model.min_explained``,
@@ -22,12 +22,6 @@ MIN_DELTA_BIC = 10.0
 #: discrete-support fit is that modulation (DESIGN.md section 4: the track
 #: grid's band is independent of v/a).
 SLEEPER_PASSING_TOLERANCE = 0.05
-#: An ``inside`` parameter (``Model.inside``) within this share of a bound
-#: (at least 1 in its unit, :func:`trackid.identify.on_bound`) is pressed on
-#: it: 0.015 Hz above the track grid's 15 Hz lies far within the frequency's
-#: standard error (at least the 0.8 Hz half-width of the longest decay, 0.2 s),
-#: and least_squares stopped 1e-4 Hz above it on hanging seed 124 at 15 um.
-PRESSED_RTOL = 1e-3
 #: A steady line before the train (:func:`steady_line`) this many standard
 #: errors strong is the sensor's, and a ringing must explain beyond it.
 STEADY_LINE_SE = 4.0
