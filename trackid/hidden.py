@@ -333,16 +333,17 @@ def hidden_cause_record(cause, *, seed, noise="5um", dt=4e-4, dx=0.05, sizes=Non
     t = sim.time_s
     if cause == "sensor_base_motion":
         e_soil, d, beta = rng.uniform(60e6, 250e6), rng.uniform(1.2, 3.0), rng.uniform(0.5, 1.0)
-        feet = 0.5 * given("beam_span_m", 0.0) * np.array([-1.0, 1.0])
+        # the beam's feet along the track: one where they coincide
+        feet = np.unique(0.5 * given("beam_span_m", 0.0) * np.array([-1.0, 1.0]))
 
         def ground(wheel_x_m, loads_N):
-            # the mean motion of the beam's feet (one foot where they coincide)
+            # the mean motion of the beam's feet
             return np.mean([boussinesq_ground(wheel_x_m - f, loads_N, distance_m=d, modulus=e_soil)
                             for f in feet], axis=0)
         z = z - beta * ground(sim.wheel_x_m, loads)
         truth.update(ground_mm_per_100kN=beta * ground(np.zeros((1, 1)), [1e5])[0] * 1e3, distance_m=d)
-        if feet[1] > 0:
-            truth["beam_span_m"] = float(2 * feet[1])
+        if feet.size > 1:
+            truth["beam_span_m"] = float(feet[1] - feet[0])
     elif cause == "baseline_drift":
         # a slow sinusoid (thermal drift of the reference beam), not the fit's
         # polynomial, scaled to change by 10-60 um while the train passes; the
